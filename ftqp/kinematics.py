@@ -56,6 +56,19 @@ def _optional_limit(value, name: str, n: int) -> np.ndarray | None:
     return _readonly(as_vector(value, name, n).copy())
 
 
+def _position_limit(value, name: str, n: int, unbounded: float) -> np.ndarray | None:
+    """A position limit that may be ``unbounded`` (-inf for ``q_min``, inf for ``q_max``) on a joint without one."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (n,):
+        return _optional_limit(value, name, n)  # None, or the one-line error for a malformed limit
+    free = arr == unbounded
+    as_vector(np.where(free, 0.0, arr), name, n)  # NaN, or the other infinity, is an error
+    return _readonly(arr)
+
+
 def resolve_rows(rows: str | Sequence[int]) -> tuple[int, ...]:
     """Turn a row selection (a name of :data:`ROW_SETS` or indices 0..5) into indices."""
     if isinstance(rows, str):
@@ -102,7 +115,8 @@ class DHArm:
     base, tool : array_like, shape (4, 4), optional
         Fixed transforms before the first link and after the last one.
     q_min, q_max : array_like, shape (n,), optional
-        Joint position limits (rad or m).
+        Joint position limits (rad or m); ``-inf`` / ``inf`` for a joint
+        that turns without limit (a URDF's continuous joint).
     qd_max : array_like, shape (n,), optional
         Symmetric joint velocity limits (rad/s or m/s).
     qdd_max : array_like, shape (n,), optional
@@ -159,8 +173,8 @@ class DHArm:
         self.joint_types = types
         self.base = _transform(base, "base")
         self.tool = _transform(tool, "tool")
-        self.q_min = _optional_limit(q_min, "q_min", n)
-        self.q_max = _optional_limit(q_max, "q_max", n)
+        self.q_min = _position_limit(q_min, "q_min", n, -np.inf)
+        self.q_max = _position_limit(q_max, "q_max", n, np.inf)
         self.qd_max = _optional_limit(qd_max, "qd_max", n)
         self.qdd_max = _optional_limit(qdd_max, "qdd_max", n)
         if self.q_min is not None and self.q_max is not None and np.any(self.q_min > self.q_max):

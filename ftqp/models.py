@@ -250,6 +250,46 @@ def ur10_dh() -> DHArm:
                   np.deg2rad([120.0, 120.0, 180.0, 180.0, 180.0, 180.0]))
 
 
+GEN3_BASE = np.diag([1.0, -1.0, -1.0, 1.0])
+"""Rx(180 deg): the Gen3 table's fixed first row (``alpha = pi``, ``d = 0``), from the base to frame 0."""
+
+
+def gen3_dh() -> DHArm:
+    """Kinova Gen3, 7 revolute joints (spherical wrist), standard DH, frame at the interface module.
+
+    Geometry: Kinova, *KINOVA Gen3 Ultra lightweight robot User Guide*, table
+    "Classic DH parameters" of the 7-DoF arm with spherical wrist: a fixed
+    first row ``alpha = pi`` (the ``base`` transform :data:`GEN3_BASE`), then
+    ``a = 0``, ``alpha = pi/2`` (links 1-6) and ``pi`` (link 7),
+    ``d = -(0.1564 + 0.1284), -(0.0054 + 0.0064), -(0.2104 + 0.2104),
+    -(0.0064 + 0.0064), -(0.2084 + 0.1059), 0, -(0.1059 + 0.0615)`` m and
+    ``theta = q_1, q_2 + pi, ..., q_7 + pi``. The base frame is the URDF's
+    ``base_link``, frame 7 its ``end_effector_link`` (the tool interface);
+    :func:`robot` ``("gen3")`` is the same arm from Kinova's URDF
+    (docs/models.md gives their agreement: the guide rounds to 0.1 mm and
+    leaves out a 0.35 mm offset along joint 6's axis).
+
+    Limits: those of Kinova's ``ros2_kortex`` description (the ``gen3``
+    URDF): joints 1, 3, 5, 7 turn without limit (``q_min = -inf``,
+    ``q_max = inf``), joints 2, 4, 6 within +-2.24, +-2.57, +-2.09 rad;
+    ``qd_max`` = 1.3963 rad/s (80 deg/s, joints 1-4) and 1.2218 rad/s
+    (70 deg/s, joints 5-7). No acceleration limits: ``qdd_max`` is None.
+    """
+    free = np.inf
+    return DHArm(
+        a=np.zeros(7),
+        alpha=np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 1.0]) * np.pi,
+        d=(-0.2848, -0.0118, -0.4208, -0.0128, -0.3143, 0.0, -0.1674),
+        offset=np.array([0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]) * np.pi,
+        convention="standard",
+        base=GEN3_BASE,
+        q_min=(-free, -2.24, -free, -2.57, -free, -2.09, -free),
+        q_max=(free, 2.24, free, 2.57, free, 2.09, free),
+        qd_max=(1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218),
+        name="gen3_dh",
+    )
+
+
 MODELS = {
     "paper_planar5": paper_planar5,
     "paper_spatial5": paper_spatial5,
@@ -259,6 +299,7 @@ MODELS = {
     "puma560": puma560,
     "ur5_dh": ur5_dh,
     "ur10_dh": ur10_dh,
+    "gen3_dh": gen3_dh,
 }
 """Every built-in model by name."""
 

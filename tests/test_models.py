@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from ftqp import DHArm, models
+from ftqp.arms import joint_box
 from ftqp.errors import UnknownNameError
 
 FD_STEP = 1e-6
@@ -54,8 +55,7 @@ def finite_difference_jacobian(arm: DHArm, q: np.ndarray, frame: str = "base", h
 
 def _random_configurations(arm: DHArm, count: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    lo = np.full(arm.n, -np.pi) if arm.q_min is None else arm.q_min
-    hi = np.full(arm.n, np.pi) if arm.q_max is None else arm.q_max
+    lo, hi = joint_box(arm)
     return rng.uniform(lo, hi, size=(count, arm.n))
 
 
@@ -153,6 +153,14 @@ def test_ur_zero_pose_by_hand(name, d1, a2, a3, d4, d5, d6):
     np.testing.assert_allclose(T[:3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
 
 
+def test_gen3_zero_pose_by_hand():
+    # q = 0 is straight up (Kinova's "zero" pose): the interface module 1.1873 m above the base, 24.6 mm
+    # off along -y (the offsets d2 + d4 = 11.8 + 12.8 mm), facing up with the base's orientation.
+    T = models.gen3_dh().fk(np.zeros(7))
+    np.testing.assert_allclose(T[:3, 3], [0.0, -(0.0118 + 0.0128), 0.2848 + 0.4208 + 0.3143 + 0.1674], atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=1e-12)
+
+
 def test_puma560_zero_pose_by_hand():
     # qz, the "L" pose: reach a2 + a3 along x, the shoulder offset d3 along -y, pedestal d1
     # (26.45 in) plus forearm d4 up; all link frames end up parallel to the base.
@@ -185,6 +193,7 @@ STORED_LIMITS = {
     "puma560": (True, False, False),
     "ur5_dh": (True, True, False),
     "ur10_dh": (True, True, False),
+    "gen3_dh": (True, True, False),
 }
 
 
@@ -200,7 +209,10 @@ def test_limits_have_the_right_length_and_signs(name):
         assert np.all(arm.q_min < 0)
         # Only the Panda's elbow (joint 4, 0-based 3) has a range that excludes zero.
         assert np.all(arm.q_max > 0) or (name == "panda" and np.flatnonzero(arm.q_max <= 0).tolist() == [3])
-        assert np.all(np.abs(np.r_[arm.q_min, arm.q_max]) <= 2 * np.pi)
+        finite = np.isfinite(arm.q_min) & np.isfinite(arm.q_max)
+        # Only the Gen3's joints 1, 3, 5, 7 (0-based 0, 2, 4, 6) turn without limit.
+        assert np.all(finite) or (name == "gen3_dh" and np.flatnonzero(~finite).tolist() == [0, 2, 4, 6])
+        assert np.all(np.abs(np.r_[arm.q_min[finite], arm.q_max[finite]]) <= 2 * np.pi)
     for lim in (arm.qd_max, arm.qdd_max):
         if lim is not None:
             assert lim.shape == (arm.n,) and np.all(lim > 0)
@@ -293,6 +305,7 @@ def test_redundancy_of_the_built_in_arms():
         "puma560": 6,
         "ur5_dh": 6,
         "ur10_dh": 6,
+        "gen3_dh": 7,
     }
 
 

@@ -11,14 +11,14 @@ import pytest
 
 import ftqp
 from ftqp import models
-from ftqp.arms import Arm
+from ftqp.arms import Arm, joint_box
 from ftqp.arms.robots import ROBOTS, RobotSpec
 from ftqp.errors import MissingExtraError, UnknownNameError
 
 pin = pytest.importorskip("pinocchio")
 
 AGREEMENT = 1e-12
-JOINTS = {"panda_urdf": 7, "ur5": 6, "ur10": 6, "xarm7": 7, "jaco2": 6, "iiwa14": 7, "talos_arm_torso": 9}
+JOINTS = {"panda_urdf": 7, "ur5": 6, "ur10": 6, "xarm7": 7, "jaco2": 6, "iiwa14": 7, "talos_arm_torso": 9, "gen3": 7}
 
 
 @pytest.fixture(scope="module", params=sorted(ROBOTS))
@@ -28,8 +28,7 @@ def named(request):
 
 def _configs(arm, count: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    lo = np.where(np.isfinite(arm.q_min), arm.q_min, -np.pi)
-    hi = np.where(np.isfinite(arm.q_max), arm.q_max, np.pi)
+    lo, hi = joint_box(arm)
     return rng.uniform(lo, hi, size=(count, arm.n))
 
 
@@ -110,6 +109,51 @@ def test_ur_urdf_equals_its_dh_table_up_to_the_urdfs_rounding_of_pi(name):
     np.testing.assert_allclose(from_base_link.fk(Q[:100]), Rz_pi @ urdf.fk(Q[:100]), atol=UR_ROUNDING)
 
 
+# --- Kinova Gen3: URDF against the user guide's DH table -----------------------
+
+GEN3_GUIDE = 1e-3
+"""The guide's table rounds Kinova's URDF to 0.1 mm and leaves out its 0.35 mm offset along joint 6's axis."""
+
+GEN3_RPY = 5e-5
+"""Kinova's URDF writes pi/2 as 1.5708 and pi as 3.1416 (4e-6 and 7e-6 rad long), times the reach of about 1 m."""
+
+
+def _gen3_full_precision():
+    """The guide's table with the URDF's own lengths (m), and the offset d_6 = -0.35 mm that the guide leaves out."""
+    d = -np.array([0.15643 + 0.12838, 0.005375 + 0.006375, 2 * 0.21038, 2 * 0.006375, 0.20843 + 0.10593,
+                   2 * 0.00017505, 0.10593 + 0.061525])
+    guide = models.gen3_dh()
+    return ftqp.DHArm(a=guide.a, alpha=guide.alpha, d=d, offset=guide.offset, base=guide.base)
+
+
+def test_gen3_urdf_equals_the_kinova_dh_table():
+    """URDF base_link = the DH base, end_effector_link = DH frame 7: no constant offset, in both frames."""
+    guide, urdf, exact = models.gen3_dh(), models.robot("gen3"), _gen3_full_precision()
+    text = ROBOTS["gen3"].file().read_text()
+    for short, full in (("3.1416 ", repr(np.pi) + " "), ("1.5708 ", repr(np.pi / 2) + " ")):
+        text = text.replace(f'"{short}', f'"{full}').replace(f'"-{short}', f'"-{full}')
+    restored = models.from_urdf(text, tip="end_effector_link", base="base_link")
+    Q = np.random.default_rng(14).uniform(-np.pi, np.pi, (10_000, 7))
+    for frame in ("base", "ee"):
+        T_u, J_u = urdf.pose_and_jacobian(Q, frame)
+        T_g, J_g = guide.pose_and_jacobian(Q, frame)
+        assert 1e-4 < np.abs(J_u - J_g).max() < GEN3_GUIDE and np.abs(T_u - T_g).max() < GEN3_GUIDE
+        T_x, J_x = exact.pose_and_jacobian(Q, frame)
+        assert AGREEMENT < np.abs(J_u - J_x).max() < GEN3_RPY and np.abs(T_u - T_x).max() < GEN3_RPY
+        T_r, J_r = restored.pose_and_jacobian(Q, frame)
+        assert np.abs(J_r - J_x).max() < AGREEMENT and np.abs(T_r - T_x).max() < AGREEMENT
+    for lim in ("q_min", "q_max", "qd_max"):
+        np.testing.assert_array_equal(getattr(urdf, lim), getattr(guide, lim))
+    assert urdf.continuous == (True, False, True, False, True, False, True)
+
+
+def test_gen3_urdf_ships_with_its_licence():
+    path = ROBOTS["gen3"].file()
+    assert ROBOTS["gen3"].installed() and path.parent.name == "data"
+    assert "Copyright (c) 2018, Kinova inc." in (path.parent / "LICENSE.ros2_kortex").read_text()
+    assert "LICENSE.ros2_kortex" in path.read_text()
+
+
 # --- names and packages -------------------------------------------------------
 
 
@@ -133,3 +177,15 @@ def test_qdd_max_stored_or_given():
     assert models.robot("panda_urdf").qdd_max.tolist() == list(models.panda().qdd_max)
     assert models.robot("ur5").qdd_max is None
     assert models.robot("ur5", qdd_max=8.0).qdd_max.tolist() == [8.0] * 6
+
+
+def test_default_pose_of_an_arm_with_continuous_joints_and_no_stored_pose():
+    """The middle of each bounded range; 0.3 rad on a continuous joint, which has no middle (and no NaN)."""
+    from ftqp.simulation import scenarios
+
+    spec = ROBOTS["gen3"]
+    arm = models.from_urdf(spec.file(), tip=spec.tip, base=spec.base, name="gen3_unnamed")
+    q, start, goal = scenarios.arm_motion(arm)
+    np.testing.assert_array_equal(q, [0.3, 0.0, 0.3, 0.0, 0.3, 0.0, 0.3])
+    np.testing.assert_allclose(start, arm.position(q), atol=1e-15)
+    np.testing.assert_allclose(goal - start, scenarios.ARM_DISPLACEMENT)

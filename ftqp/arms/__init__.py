@@ -5,7 +5,7 @@
   ``urdf`` extra (``pip install "ftqp[urdf]"``).
 """
 
-from .protocol import Arm
+from .protocol import Arm, joint_box
 from .urdf import URDFArm, from_urdf
 
-__all__ = ["Arm", "URDFArm", "from_urdf"]
+__all__ = ["Arm", "URDFArm", "from_urdf", "joint_box"]

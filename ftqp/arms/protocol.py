@@ -69,4 +69,24 @@ class Arm(Protocol):
         ...
 
 
-__all__ = ["Arm"]
+DEFAULT_RANGE = np.pi
+"""Half-range (rad) of a joint without stored position limits, or with infinite ones: ``[-pi, pi]``."""
+
+
+def joint_box(arm) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper joint positions (rad or m) to draw configurations from: the arm's limits, else ``[-pi, pi]``.
+
+    A joint that has no stored limit, or an infinite one (a continuous joint
+    turns without limit), is given ``[-pi, pi]``: one turn, every orientation of
+    the joint once. Random configurations of the tests, the benchmark's problem
+    families and the atlas's samplers are drawn from this box.
+    """
+    n = arm.n
+    lo = getattr(arm, "q_min", None)
+    hi = getattr(arm, "q_max", None)
+    lo = np.full(n, -DEFAULT_RANGE) if lo is None else np.asarray(lo, dtype=float)
+    hi = np.full(n, DEFAULT_RANGE) if hi is None else np.asarray(hi, dtype=float)
+    return np.where(np.isfinite(lo), lo, -DEFAULT_RANGE), np.where(np.isfinite(hi), hi, DEFAULT_RANGE)
+
+
+__all__ = ["DEFAULT_RANGE", "Arm", "joint_box"]

@@ -1,4 +1,4 @@
-"""Named real robots from URDFs that ship inside PyPI wheels (nothing is downloaded at run time).
+"""Named real robots from URDFs that ship inside PyPI wheels or inside ftqp (nothing is downloaded at run time).
 
 :func:`robot` builds one by name; :data:`ROBOTS` lists them with their source
 package, file, base and tip frames. docs/models.md has the table with joint
@@ -16,6 +16,11 @@ from .urdf import INSTALL_HINT, URDFArm, from_urdf
 _ERD = "cmeel.prefix/share/example-robot-data/robots/"
 """Where example-robot-data's wheel puts its robots, relative to site-packages."""
 
+FTQP = "ftqp"
+"""The ``distribution`` of a URDF that ftqp ships itself, in ``ftqp/arms/data/`` (with its licence)."""
+
+_DATA = Path(__file__).parent / "data"
+
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -28,9 +33,9 @@ class RobotSpec:
     description : str
         The robot, in words.
     distribution : str
-        The PyPI distribution whose wheel ships the URDF.
+        The PyPI distribution whose wheel ships the URDF, or :data:`FTQP` for one in ``ftqp/arms/data/``.
     path : str
-        The file, relative to that distribution's install root.
+        The file, relative to that distribution's install root (to ``ftqp/arms/data/`` for :data:`FTQP`).
     tip, base : str
         End-effector and base frames (``base=None``: the URDF's root link).
     qdd_max : tuple of float, optional
@@ -49,6 +54,8 @@ class RobotSpec:
         """The URDF's path, or :class:`~ftqp.errors.MissingExtraError` if its distribution is not installed."""
         import importlib.metadata  # here, not at import time: ftqp's start-up stays short
 
+        if self.distribution == FTQP:
+            return _DATA / self.path
         try:
             dist = importlib.metadata.distribution(self.distribution)
         except importlib.metadata.PackageNotFoundError:
@@ -64,6 +71,8 @@ class RobotSpec:
         """Whether the URDF's distribution is installed."""
         import importlib.metadata
 
+        if self.distribution == FTQP:
+            return True
         try:
             importlib.metadata.distribution(self.distribution)
         except importlib.metadata.PackageNotFoundError:
@@ -93,6 +102,8 @@ ROBOTS: dict[str, RobotSpec] = {
                   base="base_link"),
         RobotSpec("talos_arm_torso", "PAL Talos: torso (2 joints) and left arm (7), 9 joints", "example-robot-data",
                   _ERD + "talos_data/robots/talos_reduced.urdf", tip="gripper_left_base_link", base="base_link"),
+        RobotSpec("gen3", "Kinova Gen3, 7 joints, spherical wrist, interface module (end_effector_link)", FTQP,
+                  "kinova_gen3.urdf", tip="end_effector_link", base="base_link"),
     )
 }
 """Every named URDF robot."""

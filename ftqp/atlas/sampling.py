@@ -12,10 +12,8 @@ from enum import Enum
 import numpy as np
 from scipy.stats import qmc
 
+from ..arms.protocol import joint_box  # ftqp.arms owns the box; optimum.py imports it from here
 from ..errors import InputError
-
-DEFAULT_RANGE = np.pi
-"""Half-range (rad) of a joint without stored position limits: ``[-pi, pi]``."""
 
 
 class Sampler(str, Enum):
@@ -27,20 +25,6 @@ class Sampler(str, Enum):
     """A scrambled Sobol' sequence within the joint limits (scipy.stats.qmc)."""
     GRID = "grid"
     """A regular grid of ``k`` values per joint, ``k**n`` configurations, for planar arms."""
-
-
-def joint_box(arm) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper joint positions sampled (rad or m): the arm's limits, else ``[-pi, pi]``.
-
-    Joints without limits, or with infinite ones, are sampled in ``[-pi, pi]``.
-    """
-    n = arm.n
-    lo = getattr(arm, "q_min", None)
-    hi = getattr(arm, "q_max", None)
-    lo = np.full(n, -DEFAULT_RANGE) if lo is None else np.asarray(lo, dtype=float)
-    hi = np.full(n, DEFAULT_RANGE) if hi is None else np.asarray(hi, dtype=float)
-    # A continuous joint (infinite limits) turns once around.
-    return np.where(np.isfinite(lo), lo, -DEFAULT_RANGE), np.where(np.isfinite(hi), hi, DEFAULT_RANGE)
 
 
 def grid_size(samples: int, n: int) -> int:

@@ -93,6 +93,8 @@ ARM_POSES_DEG: dict[str, tuple[float, ...]] = {
     "ur10": (-105.0, -90.0, -15.0, 0.0, -90.0, 90.0),
     "iiwa14": (0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0),
     "jaco2": (270.0, 150.0, 60.0, 270.0, 120.0, 0.0),  # inside the ranges of joints 2, 3 and 5
+    "gen3": (0.0, 15.0, 180.0, -130.0, 0.0, 55.0, 90.0),  # Kinova's "Home" position
+    "gen3_dh": (0.0, 15.0, 180.0, -130.0, 0.0, 55.0, 90.0),
 }
 """A default pose of every built-in arm (deg), away from singularities and joint limits."""
 
@@ -112,8 +114,11 @@ def arm_motion(arm: ftqp.DHArm, q_pose=None) -> tuple[np.ndarray, np.ndarray, np
     elif q_pose is None:
         # An arm without a stored pose (a URDF robot, say): the middle of its joint ranges.
         lo, hi = getattr(arm, "q_min", None), getattr(arm, "q_max", None)
-        q_pose = (lo + hi) / 2 if lo is not None and hi is not None else np.full(arm.n, 0.3)
-        q_pose = np.where(np.isfinite(q_pose), q_pose, 0.3)  # a continuous joint has no middle
+        if lo is None or hi is None:
+            q_pose = np.full(arm.n, 0.3)
+        else:  # a continuous joint has no middle: 0.3 rad, as a joint without limits
+            bounded = np.isfinite(lo) & np.isfinite(hi)
+            q_pose = np.where(bounded, (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)) / 2, 0.3)
     q = np.asarray(q_pose, dtype=float)
     start = arm.position(q)
     return q, start, start + np.array(ARM_DISPLACEMENT)
