@@ -5,7 +5,7 @@ The measures (docs/atlas.md gives the equations and their sources):
 - ``relative_manipulability``: ``sqrt(det(J_H J_H^T) / det(J J^T))`` per fault set.
   With ``N = I - pinv(J) J = Z Z^T`` (``Z`` an orthonormal basis of the null space
   of ``J``), the matrix determinant lemma gives ``det(J_H J_H^T) / det(J J^T) =
-  det(N_SS) = det(Z_S Z_S^T)``: one QR of ``J^T`` per configuration serves every
+  det(N_SS) = det(Z_S Z_S^T)``: one QR of ``J^T`` per configuration (:mod:`ftqp.atlas.kernels`) serves every
   fault set.
 - ``dexterity``: ``sigma_m(J_H)`` per fault set; its minimum over the sets of one
   size is the worst-case dexterity.
@@ -33,6 +33,7 @@ from ..batch import closed_form_batch
 from ..closed_form import ZERO_TOL
 from ..errors import InputError, LimitsError, UnknownNameError
 from ..fault import fault_sets
+from .kernels import null_space_qr
 
 MEASURES: dict[str, str] = {
     "relative_manipulability": "sqrt(det(J_H J_H^T) / det(J J^T)) per fault set (1 = no loss, 0 = rank lost)",
@@ -213,14 +214,15 @@ def evaluate(arm, q: np.ndarray, task: Task) -> dict[str, np.ndarray]:
     """
     position, J = _positions_and_jacobians(arm, q, task)
     m = J.shape[1]
-    Q, R = np.linalg.qr(np.swapaxes(J, 1, 2), mode="complete")
-    diag = np.abs(np.diagonal(R[:, :m, :], axis1=1, axis2=2))
-    manip = np.prod(diag, axis=1)
+    diag, Z = null_space_qr(J)
+    manip = np.prod(np.abs(diag), axis=1)
     fro = np.sqrt(np.einsum("cij,cij->c", J, J))
-    # sigma_m >= det / sigma_1^(m-1) >= manip / ||J||_F^(m-1): a lower bound on 1 / cond(J).
-    inv_cond = manip / fro**m
+    # sigma_m = det / (sigma_1 ... sigma_(m-1)) and, by the AM-GM inequality on the squares,
+    # sigma_1 ... sigma_(m-1) <= (||J||_F^2 / (m - 1))^((m-1)/2): with sigma_1 <= ||J||_F, a lower
+    # bound on 1 / cond(J).
+    inv_cond = manip / (fro * (fro / np.sqrt(max(m - 1, 1))) ** (m - 1))
     singular = ~(inv_cond > m * np.finfo(float).eps)
-    rel = _relative(Q[:, :, m:], task)
+    rel = _relative(Z, task)
     out: dict[str, np.ndarray] = {"position": position}
     want = set(task.measures)
     if "relative_manipulability" in want:
@@ -232,7 +234,7 @@ def evaluate(arm, q: np.ndarray, task: Task) -> dict[str, np.ndarray]:
         out["dexterity"] = _dexterity(J, task)
     if want & {"jump", "velocity_limits"}:
         full_rank = (rel * inv_cond[:, None] > CERTIFY) & ~singular[:, None]
-        out.update(_jump_and_limits(J, Q[:, :, :m], R[:, :m, :], singular, full_rank, task, fro))
+        out.update(_jump_and_limits(J, singular, full_rank, task, fro))
     for name, _, _ in task.outputs():
         if out[name].dtype == float:
             out[name][singular] = np.nan
@@ -244,13 +246,14 @@ def _directions(task: Task, m: int) -> np.ndarray:
     return np.eye(m) if task.direction is None else np.asarray(task.direction)[None, :]
 
 
-def _pinv(Q1, R1, singular):
+def _pinv(J, singular):
     """``pinv(J) = Q_1 R_1^-T`` from ``J^T = Q_1 R_1``, shape (C, n, m); meaningless where ``singular``."""
-    m = R1.shape[-1]
+    m = J.shape[1]
+    Q1, R1 = np.linalg.qr(np.swapaxes(J, 1, 2))
     return Q1 @ np.linalg.inv(np.swapaxes(R1, 1, 2) + singular[:, None, None] * np.eye(m))
 
 
-def _jump_and_limits(J, Q1, R1, singular, full_rank, task: Task, fro) -> dict[str, np.ndarray]:
+def _jump_and_limits(J, singular, full_rank, task: Task, fro) -> dict[str, np.ndarray]:
     C, m, n = J.shape
     F = len(task.fault_sets)
     mask = _masks(task, n)
@@ -266,7 +269,7 @@ def _jump_and_limits(J, Q1, R1, singular, full_rank, task: Task, fro) -> dict[st
     configs, local_c = np.unique(members[0], return_inverse=True)
     local = (local_c, members[1])
     J_m, fro_m = J[configs], fro[configs]
-    pinv = _pinv(Q1[configs], R1[configs], singular[configs])
+    pinv = _pinv(J_m, singular[configs])
     # jumps[:, :, i] and after[:, :, i]: the mapping of the unit task velocity dirs[i].
     size = local_c.size
     jumps, after = np.zeros((size, m, dirs.shape[0])), np.zeros((size, n, dirs.shape[0]))

@@ -82,6 +82,49 @@ def _block(index_block, *, path, arm, task, sampler, samples, seed, chunk_size, 
     return np.asarray(index_block)
 
 
+MMAP_THRESHOLD = 16 << 20
+"""Bytes (glibc ``M_MMAP_THRESHOLD``) below which the workers of a ``"local"`` cluster
+allocate from the heap, and twice it the ``M_TRIM_THRESHOLD``: distributed starts its
+workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which fixes glibc's mmap threshold at
+128 KiB, so that every temporary of a block (hundreds of KiB) is mapped and unmapped
+again; that slowed a chunk's computation by 1.3 to 1.9 times (docs/atlas.md)."""
+
+
+def tune_malloc() -> bool:
+    """Set this process's glibc allocation thresholds to :data:`MMAP_THRESHOLD`; False off glibc.
+
+    Called in the worker processes of the cluster that :func:`run_atlas` starts
+    (they are its own), never in the caller's process.
+    """
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        return bool(libc.mallopt(-3, MMAP_THRESHOLD)) and bool(libc.mallopt(-1, 2 * MMAP_THRESHOLD))
+    except (OSError, AttributeError):
+        return False
+
+
+def tune_workers(client) -> None:
+    """Register :func:`tune_malloc` on every worker of ``client``, restarted ones included.
+
+    ``run_atlas`` does it for the ``"local"`` cluster it starts; call it on a client of
+    your own cluster to give its workers the same allocation thresholds.
+    """
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class MallocTuning(WorkerPlugin):
+        """Runs :func:`tune_malloc` on every worker, restarted ones included."""
+
+        name = "ftqp-atlas-malloc"
+        idempotent = True
+
+        def setup(self, worker):
+            tune_malloc()
+
+    client.register_plugin(MallocTuning())
+
+
 @contextmanager
 def _client(scheduler, workers: int | None, timeout: float):
     """A ``distributed.Client`` for the scheduler argument, or None for the threaded scheduler."""
@@ -98,6 +141,7 @@ def _client(scheduler, workers: int | None, timeout: float):
     if scheduler == "local":
         with LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster, set_as_default=False) as client:
+            tune_workers(client)
             yield client
         return
     if "://" not in scheduler and ":" not in scheduler:

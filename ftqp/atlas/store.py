@@ -128,6 +128,19 @@ def read_metadata(path: Path) -> dict | None:
     return dict(group.attrs.get(ATTR) or {}) or None
 
 
+MOSTLY_ZERO = frozenset({"jump_norm"})
+"""Double outputs that are zero almost everywhere (no jump wherever ``J_H`` keeps full rank)."""
+
+
+def _compressors(name: str, dtype: str):
+    """Flags and mostly-zero arrays compress (zarr's default zstd); other doubles are stored raw.
+
+    Sampled configurations and measures are full-entropy doubles: zstd saved 4 %
+    of their bytes and tripled the time of a chunk's write (docs/atlas.md).
+    """
+    return "auto" if dtype == "bool" or name in MOSTLY_ZERO else None
+
+
 def _create(path: Path, meta: dict, arm_n: int) -> None:
     """Create the store in a sibling directory, then rename it into place (never half-created)."""
     zarr = _zarr()
@@ -136,12 +149,15 @@ def _create(path: Path, meta: dict, arm_n: int) -> None:
     tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
     try:
         group = zarr.open_group(str(tmp), mode="w", attributes={ATTR: meta})
-        group.create_array("q", shape=(count, arm_n), chunks=(C, arm_n), dtype="f8", fill_value=np.nan)
-        group.create_array("position", shape=(count, 3), chunks=(C, 3), dtype="f8", fill_value=np.nan)
+        group.create_array("q", shape=(count, arm_n), chunks=(C, arm_n), dtype="f8", fill_value=np.nan,
+                           compressors=None)
+        group.create_array("position", shape=(count, 3), chunks=(C, 3), dtype="f8", fill_value=np.nan,
+                           compressors=None)
         for name, kind, dtype in meta["outputs"]:
             shape, chunks = ((count,), (C,)) if kind == "config" else ((count, F), (C, F))
             fill = np.nan if dtype == "f8" else False
             group.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
+                               compressors=_compressors(name, dtype),
                                dimension_names=("config",) if kind == "config" else ("config", "fault"))
         group.create_array("done", shape=(n_chunks(meta),), chunks=(1,), dtype="bool", fill_value=False)
         # A zarr group of its own, so that zarr recognises the directory; it holds Parquet files only.
