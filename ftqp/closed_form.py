@@ -211,7 +211,17 @@ def closed_form(
     method: str = "pinv",
     rtol: float | None = None,
 ) -> MappingResult:
-    """Map a locked-joint fault to healthy-joint velocities (Eq. 56-57).
+    r"""Map a locked-joint fault to healthy-joint velocities (Eq. 56-57).
+
+    With the lost contribution :math:`b = \sum_{k \in S} j_k \dot q_k` of the locked set
+    :math:`S` and the reduced Jacobian :math:`J_H` of the healthy set :math:`H`, the
+    correction of least norm among those that minimise the end-effector velocity jump,
+    and the jump that remains, are
+
+    .. math::
+
+        {}^S u^{\mathrm{opt}} = J_H^{+}\, b \qquad \text{(Eq. 56)}, \qquad
+        \delta \dot x_{\min} = \left(J_H J_H^{+} - I\right) b \qquad \text{(Eq. 57)}.
 
     Parameters
     ----------
