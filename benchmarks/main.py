@@ -41,6 +41,9 @@ def run(args: argparse.Namespace) -> Path:
     repeats = args.repeats if args.repeats is not None else (1 if quick else 3)
     if repeats < 1:
         raise InputError(f"--repeats must be at least 1, got {repeats}")
+    arms = getattr(args, "arms", None)  # loaded by `ftqp bench`, else from --arm here: errors before any output
+    if arms is None:
+        arms = bench_command.load_arms(getattr(args, "arm", None), getattr(args, "tip", None))
     out_dir = args.out or (DEFAULT_OUT / "quick" if quick else DEFAULT_OUT)
     check_output_dir(out_dir)
     skip = set(args.skip)
@@ -51,10 +54,10 @@ def run(args: argparse.Namespace) -> Path:
         if not args.no_progress:
             print(f"[bench] {msg}", file=sys.stderr, flush=True)
 
+    probs = problems.generate(problems.QUICK if quick else problems.FULL, arms=arms)  # its errors before any timing
     throughput = None if "throughput" in skip else (say("closed-form throughput"),
                                                     closed_form_throughput.measure(quick))[1]
     over = None if "overhead" in skip else (say("overhead of ftqp.solve"), overhead.measure(quick))[1]
-    probs = problems.generate(problems.QUICK if quick else problems.FULL)
     rows, summary = [], []
     if "solvers" not in skip:
         # --quick compares ftqp's default setting only, to stay under a minute.
@@ -67,6 +70,8 @@ def run(args: argparse.Namespace) -> Path:
     sim = None if "simulation" in skip else _simulation(quick)
     command = "ftqp bench" + (" --quick" if quick else "") + ("" if args.solvers is None else
                                                                " --solvers " + " ".join(solvers))
+    if arms is not None:
+        command += " --arm " + " ".join(args.arm) + ("" if args.tip is None else f" --tip {args.tip}")
     path = report.write_report(
         Path(out_dir),
         command=command,

@@ -13,12 +13,14 @@ chosen number of bounds is active at the optimum:
 
 Families: the paper's planar and spatial arms at the paper's configuration
 (Tables II and VII, end-effector frame, rows xy and xyz), every fault set of
-sizes 1-3; the Panda, iiwa7 and PA-10 (base frame, rows xyz) and planar
-snakes of 20 and 100 joints (rows xy) at random configurations within their
-joint ranges, random fault sets of sizes 1-3; ``near_singular``: the Panda,
-iiwa7 and PA-10 (rows xyz or all six) near singular configurations, where
-robots really go and conditioning is hardest, with ``cond(J_H)`` log-uniform
-in 1e4..1e8 (:func:`near_singular`).
+sizes 1-3; the robot arms (the Panda, iiwa7 and PA-10 by default, or any arms,
+DH or URDF: ``ftqp bench --arm``; base frame, rows xyz) and planar snakes of 20
+and 100 joints (rows xy) at random configurations within their joint ranges,
+random fault sets of sizes 1-3; ``near_singular``: the same robot arms (rows
+xyz or all six) near singular configurations, where robots really go and
+conditioning is hardest, with ``cond(J_H)`` log-uniform in 1e4..1e8
+(:func:`near_singular`). A joint without position limits (a continuous joint)
+is drawn from ``[-pi, pi]`` (:func:`ftqp.arms.joint_box`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from scipy.optimize import brentq, minimize
 
 import ftqp
 from ftqp import Limits, models
+from ftqp.arms import joint_box
+from ftqp.errors import InputError
 
 PAPER_Q = np.deg2rad([10.0, 70.0, 25.0, 65.0, 0.0])
 """The paper's configuration (Tables II and VII), rad."""
@@ -51,6 +55,12 @@ DT = 1e-3
 
 NEAR_SINGULAR_COND = (1e4, 1e8)
 """Range of ``cond(J_H)`` of the ``near_singular`` family (log-uniform)."""
+
+NEAR_SINGULAR_TRIES = 100
+"""Fault sets and starts tried for one near-singular configuration before giving up on an arm."""
+
+ROBOT_ARMS = ("panda", "iiwa7", "pa10")
+"""The robot families' arms without ``ftqp bench --arm``."""
 
 
 @dataclass(frozen=True)
@@ -178,10 +188,7 @@ def _paper_family(family, arm, rows, sizes, regimes, rng):
 
 def _random_family(family, arm, rows, configs, sizes, regimes, rng):
     n = arm.n
-    q_min = getattr(arm, "q_min", None)
-    q_max = getattr(arm, "q_max", None)
-    q_min = np.full(n, -np.pi) if q_min is None else np.asarray(q_min)
-    q_max = np.full(n, np.pi) if q_max is None else np.asarray(q_max)
+    q_min, q_max = joint_box(arm)
     qd_max = getattr(arm, "qd_max", None)
     v = np.full(n, 1.0) if qd_max is None else np.asarray(qd_max)
     out = []
@@ -219,11 +226,7 @@ def near_singular(rng, arm: ftqp.DHArm, rows, healthy, cond: float) -> np.ndarra
     def jh(q):
         return arm.jacobian(q, rows=rows)[:, healthy]
 
-    q_min = getattr(arm, "q_min", None)
-    q_max = getattr(arm, "q_max", None)
-    q_min = np.full(arm.n, -np.pi) if q_min is None else np.asarray(q_min)
-    q_max = np.full(arm.n, np.pi) if q_max is None else np.asarray(q_max)
-    q0 = rng.uniform(q_min, q_max)
+    q0 = rng.uniform(*joint_box(arm))
     qs = minimize(lambda q: _inv_cond(jh(q)) ** 2, q0, method="BFGS", options={"gtol": 1e-14}).x
 
     def gap(e):
@@ -235,21 +238,27 @@ def near_singular(rng, arm: ftqp.DHArm, rows, healthy, cond: float) -> np.ndarra
     return qs + e * (q0 - qs)
 
 
-def _near_singular_family(configs, sizes, regimes, rng):
+def _near_singular_family(arms, configs, sizes, regimes, rng):
     out = []
     lo, hi = np.log10(NEAR_SINGULAR_COND)
-    for name in ("panda", "iiwa7", "pa10"):
-        arm = models.get(name)
+    for arm in arms:
+        name = arm.name
         qd_max = getattr(arm, "qd_max", None)
         v = np.full(arm.n, 1.0) if qd_max is None else np.asarray(qd_max)
         for c in range(configs):
             rows = ("xyz", "full")[c % 2]
             for r in sizes:
                 q = None
-                while q is None:
+                for _ in range(NEAR_SINGULAR_TRIES):
                     locked = sorted(rng.choice(arm.n, size=r, replace=False).tolist())
                     healthy = [k for k in range(arm.n) if k not in locked]
                     q = near_singular(rng, arm, rows, healthy, 10.0 ** rng.uniform(lo, hi))
+                    if q is not None:
+                        break
+                else:
+                    raise InputError(f"near_singular: no configuration of arm {name!r} with {r} locked joints and "
+                                     f"rows {rows} reaches cond(J_H) in {NEAR_SINGULAR_COND} "
+                                     f"({NEAR_SINGULAR_TRIES} tries)")
                 qd = rng.uniform(-0.5 * v, 0.5 * v)
                 J = arm.jacobian(q, rows=rows)
                 J_prev = arm.jacobian(q - qd * DT, rows=rows)
@@ -277,7 +286,7 @@ QUICK = Sizes(robot_configs=2, snake20_configs=1, snake100_configs=1, paper_faul
 TINY = Sizes(robot_configs=1, snake20_configs=0, snake100_configs=0, fault_sizes=(1,), paper_fault_sizes=(1,))
 
 
-def generate(sizes: Sizes = FULL, seed: int = 2012, regimes=REGIMES, families=None) -> list[Problem]:
+def generate(sizes: Sizes = FULL, seed: int = 2012, regimes=REGIMES, families=None, arms=None) -> list[Problem]:
     """Every problem of the benchmark, reproducibly from ``seed``.
 
     Parameters
@@ -288,10 +297,20 @@ def generate(sizes: Sizes = FULL, seed: int = 2012, regimes=REGIMES, families=No
     regimes : sequence of str
         Subset of :data:`REGIMES`.
     families : sequence of str, optional
-        Subset of ``paper_planar5, paper_spatial5, panda, iiwa7, pa10,
-        snake20, snake100, near_singular``; default all.
+        Subset of ``paper_planar5, paper_spatial5``, the robot arms' names,
+        ``snake20, snake100, near_singular``; default all.
+    arms : sequence of ftqp.arms.Arm, optional
+        The robot families' arms (DH or URDF), one family each, named after
+        the arm; default :data:`ROBOT_ARMS`. ``near_singular`` uses the same arms.
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        Two families of one name (an arm named like another arm or family), or
+        an unknown family.
     """
     rng = np.random.default_rng(seed)
+    arms = [models.get(name) for name in ROBOT_ARMS] if arms is None else list(arms)
     builders = {
         "paper_planar5": lambda: _paper_family(
             "paper_planar5", models.paper_planar5(), "xy", sizes.paper_fault_sizes, regimes, rng
@@ -300,18 +319,27 @@ def generate(sizes: Sizes = FULL, seed: int = 2012, regimes=REGIMES, families=No
             "paper_spatial5", models.paper_spatial5(), "xyz", sizes.paper_fault_sizes, regimes, rng
         ),
     }
-    for name in ("panda", "iiwa7", "pa10"):
-        builders[name] = lambda name=name: _random_family(
-            name, models.get(name), "xyz", sizes.robot_configs, sizes.fault_sizes, regimes, rng
+    fixed = {"paper_planar5", "paper_spatial5", "snake20", "snake100", "near_singular"}
+    names = [arm.name for arm in arms]
+    clash = sorted({nm for nm in names if nm in fixed or names.count(nm) > 1})
+    if clash:
+        raise InputError(f"a problem family of each arm, named after it: {', '.join(map(repr, clash))} "
+                         "would name two families")
+    for arm in arms:
+        builders[arm.name] = lambda arm=arm: _random_family(
+            arm.name, arm, "xyz", sizes.robot_configs, sizes.fault_sizes, regimes, rng
         )
     for n, configs in ((20, sizes.snake20_configs), (100, sizes.snake100_configs)):
         builders[f"snake{n}"] = lambda n=n, configs=configs: _random_family(
             f"snake{n}", snake(n), "xy", configs, sizes.fault_sizes, regimes, rng
         )
     builders["near_singular"] = lambda: _near_singular_family(
-        sizes.near_singular_configs, sizes.fault_sizes, regimes, rng
+        arms, sizes.near_singular_configs, sizes.fault_sizes, regimes, rng
     )
     chosen = list(builders) if families is None else list(families)
+    unknown = [f for f in chosen if f not in builders]
+    if unknown:
+        raise InputError(f"unknown problem families {unknown}; families: {', '.join(builders)}")
     problems = []
     for name in chosen:
         problems.extend(builders[name]())

@@ -165,7 +165,9 @@ def plot_time_vs_joints(rows: list[dict], path: Path, setting: str = "polished",
     if highest > 0:
         # Whole decades around the data, so that the fastest line sits above the lowest labelled tick.
         ax.set_ylim(10.0 ** np.floor(np.log10(lowest)), 10.0 ** np.ceil(np.log10(highest)))
-    ax.set_xlabel("number of joints n (5: paper arms, 7: Panda, iiwa7, PA-10, 20 and 100: planar snakes)")
+    by_n = {n: list(dict.fromkeys(r["family"] for r in sel if r["n"] == n)) for n in ns}
+    ax.set_xlabel("number of joints n (" + "; ".join(f"{n}: {', '.join(f)}" for n, f in by_n.items()) + ")",
+                  fontsize=8)
     ax.set_ylabel("median time per ftqp.solve call (µs)")
     ax.set_title(f"Lexicographic QP, every fault size and limit regime ({setting}, {start} start)")
     ax.grid(True, which="major", alpha=0.35)

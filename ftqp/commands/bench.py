@@ -13,6 +13,7 @@ import importlib
 import sys
 from pathlib import Path
 
+from .. import models
 from ..errors import InputError
 
 SKIPPABLE = ("throughput", "overhead", "solvers", "simulation")
@@ -49,7 +50,32 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="timed calls per problem (default 3; 1 with --quick)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--skip", nargs="+", default=(), choices=SKIPPABLE, help="parts to leave out")
+    p.add_argument("--arm", nargs="+", metavar="ARM", default=None,
+                   help="the arms of the solver comparison's robot and near_singular families (default: panda "
+                   "iiwa7 pa10), each " + models.ARM_HELP + "; a joint without position limits is drawn from "
+                   "[-pi, pi]. The throughput and overhead parts stay on the Panda, where their targets are set")
+    p.add_argument("--tip", metavar="FRAME", help="end-effector frame of the urdf:PATH arms (a link of the URDF)")
     return p
+
+
+def load_arms(specs, tip: str | None) -> list | None:
+    """The arms of ``--arm`` (None without it), each through :func:`ftqp.models.load`; ``--tip`` goes to urdf:PATH ones.
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        ``--tip`` without a urdf:PATH arm, or a urdf:PATH arm without ``--tip``.
+    ftqp.errors.UnknownNameError
+        An unknown arm; the message lists the known ones.
+    """
+    if specs is None:
+        if tip is not None:
+            raise InputError("--tip is for urdf:PATH arms, and no --arm was given")
+        return None
+    urdf = [spec.startswith(models.URDF_PREFIX) for spec in specs]
+    if tip is not None and not any(urdf):
+        raise InputError(f"--tip is for urdf:PATH arms; none of {', '.join(specs)} is one")
+    return [models.load(spec, tip if is_urdf else None) for spec, is_urdf in zip(specs, urdf, strict=True)]
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -57,7 +83,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "bench",
         help="benchmark the QP backends, the closed form and ftqp's overhead (from a source checkout)",
         description="Every backend of ftqp.solvers() on the benchmark's problem families (paper arms, Panda, "
-        "iiwa7, PA-10, planar snakes of 20 and 100 joints; fault sets of 1-3 joints; three limit regimes), cold and "
+        "iiwa7, PA-10 or the arms of --arm, DH or URDF, planar snakes of 20 and 100 joints; fault sets of 1-3 joints; "
+        "three limit regimes), cold and "
         "warm: success rate, time (median, p95, shifted geometric mean), accuracy. Also closed_form_batch against a "
         "pinv loop and ftqp.solve against DAQP called directly. Writes REPORT.md, results.csv.gz and a plot. "
         "Fault sets in the report number joints 1..n, as in the paper. The suite is the benchmarks/ folder of a "
@@ -108,6 +135,7 @@ def run(args) -> int:
 
     for name in args.solvers or ():
         registry.check(name)
+    args.arms = load_arms(args.arm, args.tip)  # a bad --arm is one line, before the output directory is made
     root = suite_root()
     args.out = check_output_dir(args.out if args.out is not None else default_out(root, args.quick))
     print(suite.run(args))
