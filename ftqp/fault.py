@@ -65,10 +65,10 @@ def check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, Fault]:
 
 
 def lost_contribution(J, qd, locked) -> np.ndarray:
-    """The end-effector velocity that the locked joints no longer produce.
+    r"""The end-effector velocity that the locked joints no longer produce.
 
-    ``b = sum_{k in S} j_k qd_k`` (the bracket of Eq. 48 and 56), shape ``(m,)``,
-    in the units of ``J @ qd`` (m/s for position rows).
+    :math:`b = \sum_{k \in S} j_k \dot q_k` (the bracket of Eq. 48 and 56), shape
+    ``(m,)``, in the units of ``J @ qd`` (m/s for position rows).
     """
     J, qd, fault = check_inputs(J, qd, locked)
     idx = list(fault.locked)
@@ -83,10 +83,15 @@ def reduced_jacobian(J, locked) -> np.ndarray:
 
 
 def perturbation(J, qd, locked) -> tuple[np.ndarray, np.ndarray]:
-    """The perturbations ``(Delta J, Delta qd)`` of Eq. 18-19 and 40.
+    r"""The perturbations ``(Delta J, Delta qd)`` of Eq. 18-19 and 40.
 
     ``Delta J`` is ``-J`` on the locked columns and zero elsewhere;
-    ``Delta qd`` is ``-qd`` on the locked joints and zero elsewhere.
+    ``Delta qd`` is ``-qd`` on the locked joints and zero elsewhere:
+
+    .. math::
+
+        \Delta j_k = -j_k, \quad \Delta \dot q_k = -\dot q_k \quad (k \in S);
+        \qquad \Delta j_k = 0, \quad \Delta \dot q_k = 0 \quad (k \in H).
     """
     J, qd, fault = check_inputs(J, qd, locked)
     mask = fault.mask
@@ -96,10 +101,15 @@ def perturbation(J, qd, locked) -> tuple[np.ndarray, np.ndarray]:
 
 
 def jump(J, qd, locked, u) -> np.ndarray:
-    """End-effector velocity jump for a correction ``u`` (Eq. 23 and 41).
+    r"""End-effector velocity jump for a correction ``u`` (Eq. 23 and 41).
 
-    ``Delta xd = -b + J_H u_H``; entries of ``u`` on locked joints are ignored
-    because a locked joint cannot move (Eq. 20-22).
+    .. math::
+
+        \Delta \dot x = \Delta J\, \dot q + (J + \Delta J)\, u = -b + J_H u_H
+        \qquad \text{(Eq. 22-23)};
+
+    entries of ``u`` on locked joints are ignored because a locked joint cannot
+    move (Eq. 20-22).
     """
     J, qd, fault = check_inputs(J, qd, locked)
     u = as_vector(u, "u", J.shape[1])
