@@ -232,9 +232,10 @@ def closed_form(
     locked : sequence of int
         0-based indices of the joints that lock.
     strategy : {"compensate", "restart"}
-        ``"compensate"`` (the paper): ``u_H = pinv(J_H) b``. ``"restart"``
-        (Eq. 68): re-resolve ``qd_after_H = pinv(J_H) J qd`` from scratch. Both
-        give the same jump; they differ by ``-(I - pinv(J_H) J_H) qd_H``.
+        ``"compensate"`` (the paper): :math:`u_H = J_H^{+} b`. ``"restart"``
+        (Eq. 68): re-resolve :math:`\dot q_H^{\mathrm{after}} = J_H^{+} J \dot q` from
+        scratch. Both give the same jump; they differ by
+        :math:`-(I - J_H^{+} J_H)\, \dot q_H`.
     method : {"pinv", "qr"}
         SVD pseudoinverse, or the rank-revealing QR form of Eq. 52-53.
     rtol : float, optional
@@ -288,7 +289,15 @@ def closed_form(
 
 
 def restart(J, qd, locked, **kwargs) -> MappingResult:
-    """The re-resolution of Eq. 68: ``closed_form(..., strategy="restart")``."""
+    r"""The re-resolution of Eq. 68: ``closed_form(..., strategy="restart")``.
+
+    .. math::
+
+        \dot q_H^{\mathrm{after}} = J_H^{+} J \dot q \qquad \text{(Eq. 68)},
+
+    the same jump as Eq. 57, without the null-space part
+    :math:`(I - J_H^{+} J_H)\, \dot q_H` of the healthy joints' velocities.
+    """
     return closed_form(J, qd, locked, strategy="restart", **kwargs)
 
 
@@ -320,7 +329,17 @@ def map_all_faults(
 
 
 def single_fault_matrices(J, qd, **kwargs) -> tuple[np.ndarray, np.ndarray]:
-    """The matrices ``W`` and ``V`` of Eq. 33-34 for every single fault.
+    r"""The matrices ``W`` and ``V`` of Eq. 33-34 for every single fault.
+
+    With :math:`{}^k J` the Jacobian without column :math:`k`,
+
+    .. math::
+
+        W = \left[\, ({}^1 J)^{+} j_1 \dot q_1 \;\; \cdots \;\; ({}^n J)^{+} j_n \dot q_n \,\right]
+        \qquad \text{(Eq. 33)},
+
+    and :math:`V` is :math:`W` with a zero inserted at row :math:`k` of column :math:`k`
+    (Eq. 34).
 
     Returns
     -------
@@ -339,7 +358,7 @@ def single_fault_matrices(J, qd, **kwargs) -> tuple[np.ndarray, np.ndarray]:
 
 
 def joint_contributions(J, qd) -> np.ndarray:
-    """Each joint's share of the end-effector motion, ``||j_k qd_k|| / ||J qd||``.
+    r"""Each joint's share of the end-effector motion, :math:`\lVert j_k \dot q_k \rVert / \lVert J \dot q \rVert`.
 
     The last column of the paper's Tables II and VII. Shape ``(n,)``.
     """
