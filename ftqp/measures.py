@@ -20,7 +20,12 @@ def _sigma_min(A: np.ndarray, m: int) -> float:
 
 
 def relative_manipulability(J, locked) -> float:
-    """Manipulability kept after a fault, ``sqrt(det(J_H J_H^T) / det(J J^T))``.
+    r"""Manipulability kept after a fault, ``sqrt(det(J_H J_H^T) / det(J J^T))``.
+
+    .. math::
+
+        \frac{\sqrt{\det(J_H J_H^T)}}{\sqrt{\det(J J^T)}}
+        = \prod_{i=1}^{m} \frac{\sigma_i(J_H)}{\sigma_i(J)}
 
     The ratio of Yoshikawa's manipulability of the reduced Jacobian to that of
     the full one, the *relative manipulability* of the fault-tolerance
@@ -55,7 +60,11 @@ def relative_manipulability(J, locked) -> float:
 
 
 def worst_case_dexterity(J, r: int = 1) -> tuple[float, tuple[int, ...]]:
-    """Smallest ``sigma_min(J_H)`` over every fault set of size ``r``, and that set.
+    r"""Smallest ``sigma_min(J_H)`` over every fault set of size ``r``, and that set.
+
+    .. math::
+
+        \min_{|S| = r} \sigma_m\!\left(J_H\right), \qquad H = \{1, \dots, n\} \setminus S
 
     The worst-case dexterity of Roberts and Maciejewski (the paper's ref. 16):
     the minimum singular value of the worst reduced Jacobian, a lower bound on
