@@ -313,7 +313,28 @@ def build(
     method: str = "lexicographic",
     lam: float | None = None,
 ) -> QPProblem:
-    """Build the limit-aware QP of a fault without solving it (docs/qp.md).
+    r"""Build the limit-aware QP of a fault without solving it (docs/qp.md).
+
+    The correction :math:`u` of the healthy joints, bounded by :math:`l \le u \le h`
+    (``lb``, ``ub``: the ``limits``), with the residual :math:`w = J_H u - b` kept as a
+    variable so that :math:`J_H^T J_H` is never formed. Lexicographic (the default):
+
+    .. math::
+
+        \text{stage 1:} \quad \min_{u, w}\ \tfrac12 \lVert w \rVert^2
+        \quad \text{s.t.} \quad J_H u - w = b, \quad l \le u \le h;
+
+        \text{stage 2:} \quad \min_{u}\ \tfrac12 \lVert u \rVert^2
+        \quad \text{s.t.} \quad J_H u = J_H u_1, \quad l \le u \le h,
+
+    with :math:`u_1` stage 1's answer. With no bound active, stage 2 gives
+    :math:`J_H^{+} b`, the paper's Eq. 56. Weighted (one QP, biased by
+    :math:`O(\lambda)`):
+
+    .. math::
+
+        \min_{u, w}\ \tfrac12 \lVert w \rVert^2 + \tfrac{\lambda}{2} \lVert u \rVert^2
+        \quad \text{s.t.} \quad J_H u - w = b, \quad l \le u \le h.
 
     Parameters
     ----------
