@@ -10,10 +10,12 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import shutil
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))  # the benchmarks package, imported by a gallery example
 
 from sphinx.util.logging import get_node_location  # noqa: E402
@@ -82,6 +84,18 @@ sphinx_gallery_conf = {
     "reset_modules": ("matplotlib",),
 }
 os.environ.setdefault("MPLBACKEND", "agg")
+
+
+def _remove_stale_outputs() -> None:
+    """Forget generated pages whose source is gone (a renamed example or API name), which -W would fail on."""
+    shutil.rmtree(HERE / "api" / "generated", ignore_errors=True)  # autosummary rewrites it every build
+    gallery = HERE / "auto_examples"
+    examples = {path.stem for path in (ROOT / "examples").glob("*.py")}
+    if any(page.stem not in examples for page in gallery.glob("plot_*.rst")):
+        shutil.rmtree(gallery)
+
+
+_remove_stale_outputs()
 
 
 def _sets_attribute(cls, attr: str) -> bool:

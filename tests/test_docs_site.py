@@ -8,7 +8,9 @@ failing example fails it too.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import re
 import subprocess
 import sys
@@ -144,3 +146,14 @@ def test_a_reference_to_a_name_that_exists_nowhere_stays_broken():
     assert conf._python_object("ftqp.MappingResult.zero_jump") is ftqp.MappingResult  # a dataclass field
     assert conf._python_object("ftqp.no_such_name") is None
     assert conf._python_object("ftqp.Limits.no_such_attribute") is None
+
+
+def test_the_landing_page_example_prints_what_it_says():
+    text = (ROOT / "docs" / "index.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "docs/index.md", "exec"), {})
+    expected = [line.split("# ")[1].split(" rad/s")[0].split(" m/s")[0].strip()
+                for line in code.splitlines() if line.startswith("print(")]
+    assert [line.split() for line in out.getvalue().splitlines()] == [want.split() for want in expected]
