@@ -315,17 +315,17 @@ def build(
 ) -> QPProblem:
     r"""Build the limit-aware QP of a fault without solving it (docs/qp.md).
 
-    The correction :math:`u` of the healthy joints, bounded by :math:`l \le u \le h`
+    The correction :math:`u` of the healthy joints, bounded by :math:`u_{\min} \le u \le u_{\max}`
     (``lb``, ``ub``: the ``limits``), with the residual :math:`w = J_H u - b` kept as a
     variable so that :math:`J_H^T J_H` is never formed. Lexicographic (the default):
 
     .. math::
 
         \text{stage 1:} \quad \min_{u, w}\ \tfrac12 \lVert w \rVert^2
-        \quad \text{s.t.} \quad J_H u - w = b, \quad l \le u \le h;
+        \quad \text{s.t.} \quad J_H u - w = b, \quad u_{\min} \le u \le u_{\max};
 
         \text{stage 2:} \quad \min_{u}\ \tfrac12 \lVert u \rVert^2
-        \quad \text{s.t.} \quad J_H u = J_H u_1, \quad l \le u \le h,
+        \quad \text{s.t.} \quad J_H u = J_H u_1, \quad u_{\min} \le u \le u_{\max},
 
     with :math:`u_1` stage 1's answer. With no bound active, stage 2 gives
     :math:`J_H^{+} b`, the paper's Eq. 56. Weighted (one QP, biased by
@@ -334,7 +334,7 @@ def build(
     .. math::
 
         \min_{u, w}\ \tfrac12 \lVert w \rVert^2 + \tfrac{\lambda}{2} \lVert u \rVert^2
-        \quad \text{s.t.} \quad J_H u - w = b, \quad l \le u \le h.
+        \quad \text{s.t.} \quad J_H u - w = b, \quad u_{\min} \le u \le u_{\max}.
 
     Parameters
     ----------
