@@ -157,3 +157,13 @@ def test_the_landing_page_example_prints_what_it_says():
     expected = [line.split("# ")[1].split(" rad/s")[0].split(" m/s")[0].strip()
                 for line in code.splitlines() if line.startswith("print(")]
     assert [line.split() for line in out.getvalue().splitlines()] == [want.split() for want in expected]
+
+
+def test_no_table_cell_is_split_by_a_pipe_in_code_or_math():
+    # GitHub and myst both split a table row at every "|", even inside `code` or $math$:
+    # a norm written |x| there breaks the row (use \lvert x \rvert in math).
+    pages = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "benchmarks" / "results").rglob("*.md")]
+    split = [f"{page.relative_to(ROOT)}:{number}: {span}"
+             for page in pages for number, line in enumerate(page.read_text().splitlines(), 1) if line.startswith("|")
+             for span in re.findall(r"`[^`]*`|\$[^$]*\$", line) if "|" in span]
+    assert split == []
