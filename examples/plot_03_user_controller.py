@@ -25,7 +25,7 @@ class ClippedCompensate(Controller):
     def command(self, step):
         qd = map_fault(step.J, step.qd_nom, step.fault.locked)  # Eq. 56
         healthy = list(step.fault.healthy)
-        lb, ub = step.limits.bounds(step.qd_nom, healthy)  # bounds on qd - qd_nom (rad/s)
+        lb, ub = step.limits.bounds(step.qd_nom, healthy)  # on qd - qd_nom (rad/s)
         lo, hi = step.qd_nom[healthy] + lb, step.qd_nom[healthy] + ub
         self.clipped_steps += bool(np.any((qd[healthy] < lo) | (qd[healthy] > hi)))
         qd[healthy] = np.clip(qd[healthy], lo, hi)
@@ -36,12 +36,15 @@ class ClippedCompensate(Controller):
 
 
 sc = scenarios.panda_limits(dt=0.01)
-runs = {name: simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=ctrl, dt=sc.dt)
-        for name, ctrl in [("compensate", "compensate"), ("qp", "qp"), ("clipped", ClippedCompensate())]}
+controllers = {"compensate": "compensate", "qp": "qp", "clipped": ClippedCompensate()}
+runs = {
+    name: simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=ctrl, dt=sc.dt)
+    for name, ctrl in controllers.items()
+}
 for name, res in runs.items():
     m = res.metrics
-    print(f"{name:>10}: {m.limit_violations:3d} samples over a limit, "
-          f"largest end-effector velocity error {m.max_velocity_error:.3f} m/s")
+    print(f"{name:>10}: {m.limit_violations:3d} samples over a limit, largest "
+          f"end-effector velocity error {m.max_velocity_error:.3f} m/s")
 print("clipped steps:", runs["clipped"].extra["clipped_steps"])
 
 # %%

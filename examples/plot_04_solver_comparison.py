@@ -28,9 +28,12 @@ for _ in range(60):
     limits = ftqp.Limits(qd_max=arm.qd_max, dqd_max=0.2)  # rad/s
     problems.append((arm.jacobian(q, rows="xyz"), qd, locked, limits))
 
-reference = [ftqp.solve(J, qd, locked, limits=lim, solver="daqp") for J, qd, locked, lim in problems]
-print(f"{sum(not r.fast_path for r in reference)} of {len(problems)} problems need the solver "
-      f"(the closed form breaks a limit), {sum(any(r.active) for r in reference)} end with an active bound")
+reference = [ftqp.solve(J, qd, locked, limits=lim, solver="daqp")
+             for J, qd, locked, lim in problems]
+needs_solver = sum(not r.fast_path for r in reference)
+active = sum(any(r.active) for r in reference)
+print(f"{needs_solver} of {len(problems)} problems need the solver (the closed form "
+      f"breaks a limit), {active} end with an active bound")
 times = {}
 for solver in ftqp.solvers():
     elapsed, polished, raw = [], [], []
@@ -38,12 +41,13 @@ for solver in ftqp.solvers():
         start = time.perf_counter()
         res = ftqp.solve(J, qd, locked, limits=lim, solver=solver)
         elapsed.append(time.perf_counter() - start)
-        unpolished = ftqp.solve(J, qd, locked, limits=lim, solver=solver, polish=False)
+        unpolished = ftqp.solve(J, qd, locked, limits=lim, solver=solver,
+                                polish=False)
         polished.append(np.abs(res.qd_after - ref.qd_after).max())
         raw.append(np.abs(unpolished.qd_after - ref.qd_after).max())
     times[solver] = np.array(elapsed) * 1e6
-    print(f"{solver:>16}: median {np.median(times[solver]):6.0f} us; largest difference from DAQP "
-          f"{max(polished):.0e} rad/s polished, {max(raw):.0e} raw")
+    print(f"{solver:>16}: median {np.median(times[solver]):6.0f} us; largest "
+          f"difference from DAQP {max(polished):.0e} rad/s polished, {max(raw):.0e} raw")
 
 # %%
 # Times here are of one build of the documentation on a shared machine: compare the
@@ -52,7 +56,8 @@ for solver in ftqp.solvers():
 fig, ax = plt.subplots(figsize=(6.5, 3))
 names = sorted(times, key=lambda s: np.median(times[s]))
 ax.boxplot([times[s] for s in names], showfliers=False)
-ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right", fontsize=8)
+ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right",
+              fontsize=8)
 ax.set_yscale("log")
 ax.set_ylabel("time per solve (us)")
 fig.tight_layout()

@@ -19,17 +19,23 @@ from ftqp.controllers import MPCController
 from ftqp.simulation import scenarios, simulate
 
 sc = scenarios.panda_limits(dt=0.01)
+
+
+def run(controller, feedback=0.0):
+    return simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=controller,
+                    dt=sc.dt, feedback=feedback)
+
+
 runs = {
-    "greedy qp": simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller="qp", dt=sc.dt),
-    "greedy qp, feedback 20/s": simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller="qp", dt=sc.dt,
-                                         feedback=20.0),
-    "mpc, N = 10": simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=MPCController(horizon=10),
-                            dt=sc.dt),
+    "greedy qp": run("qp"),
+    "greedy qp, feedback 20/s": run("qp", feedback=20.0),
+    "mpc, N = 10": run(MPCController(horizon=10)),
 }
 for name, res in runs.items():
     m = res.metrics
-    print(f"{name:>24}: {m.limit_violations} samples over a limit, position error rms {m.rms_position_error * 1e3:.1f} "
-          f"mm, final {m.final_position_error * 1e3:.2f} mm")
+    rms, final = m.rms_position_error * 1e3, m.final_position_error * 1e3  # mm
+    print(f"{name:>24}: {m.limit_violations} samples over a limit, "
+          f"position error rms {rms:.1f} mm, final {final:.2f} mm")
 
 # %%
 # The end effector's distance from its path over time.
