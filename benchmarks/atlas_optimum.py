@@ -3,9 +3,20 @@
 For each arm and task (6-row ``full`` and 3-row ``xyz``, base frame), the largest
 worst-case relative manipulability over single faults that
 :func:`ftqp.atlas.optimum.optimal_configuration` finds, against the bound
-``sqrt((n - m) / n)``. Writes ``benchmarks/results/atlas_optimum.json``.
+``sqrt((n - m) / n)``, with the configuration (rad and degrees), the active faults
+and the first-order (KKT) residual. Each result is checked independently: its
+per-fault values are recomputed with ftqp's scalar ``relative_manipulability``
+(``scalar_max_difference``). Also:
 
-    python -m benchmarks.atlas_optimum [--samples N] [--refine K]
+- the Panda 6-row search with more seeds, and without joint limits (``panda_no_limits``:
+  the same DH table on the box [-pi, pi]^7), which tells whether the limits bind;
+- iiwa7 and PA-10, 6-row, over the six faults other than the elbow (joint 4), whose
+  fault leaves a singular J_H at every configuration;
+- with the ``urdf`` extra, URDF arms (``ftqp.models.robot``): Kinova Gen3 and xArm 7.
+
+Writes ``benchmarks/results/atlas_optimum.json``.
+
+    python -m benchmarks.atlas_optimum [--samples N] [--starts K] [--refine R] [--seeds S]
 """
 
 from __future__ import annotations
@@ -17,34 +28,72 @@ from pathlib import Path
 
 import numpy as np
 
+import ftqp
 from ftqp import models
 from ftqp.atlas.optimum import optimal_configuration
+from ftqp.errors import FtqpError
 
-ARMS = ("panda", "iiwa7", "pa10")
-TASKS = ("full", "xyz")
 OUT = Path(__file__).resolve().parent / "results" / "atlas_optimum.json"
+NOT_ELBOW = (0, 1, 2, 4, 5, 6)
+URDF_ARMS = ("gen3", "xarm7")
+
+
+def panda_no_limits() -> ftqp.DHArm:
+    """The Panda's DH table without its joint limits (every joint on [-pi, pi])."""
+    p = models.panda()
+    return ftqp.DHArm(p.a, p.alpha, p.d, p.offset, convention=p.convention, base=p.base, tool=p.tool,
+                      name="panda_no_limits")
+
+
+def cases(seeds: int):
+    """(label, arm factory, rows, faults or None, seed) of every search."""
+    out = [(name, lambda name=name: models.get(name), rows, None, 0)
+           for name in ("panda", "iiwa7", "pa10") for rows in ("full", "xyz")]
+    out += [("panda", models.panda, "full", None, seed) for seed in range(1, seeds)]
+    out += [("panda_no_limits", panda_no_limits, "full", None, 0)]
+    out += [(name, lambda name=name: models.get(name), "full", NOT_ELBOW, 0) for name in ("iiwa7", "pa10")]
+    try:
+        from ftqp.arms.robots import robot
+
+        for name in URDF_ARMS:
+            robot(name)
+            out += [(name, lambda name=name: robot(name), rows, None, 0) for rows in ("full", "xyz")]
+    except FtqpError as exc:  # the urdf extra is missing: DH arms only
+        print(f"URDF arms left out: {exc}", flush=True)
+    return out
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=200_000)
-    p.add_argument("--refine", type=int, default=30)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--starts", type=int, default=500)
+    p.add_argument("--refine", type=int, default=12)
+    p.add_argument("--seeds", type=int, default=3, help="Panda 6-row searches with seeds 0..S-1")
     p.add_argument("--out", type=Path, default=OUT)
     args = p.parse_args(argv)
-    rows = []
-    for name in ARMS:
-        for task in TASKS:
-            t0 = time.perf_counter()
-            r = optimal_configuration(models.get(name), rows=task, samples=args.samples, refine=args.refine,
-                                      seed=args.seed)
-            rows.append({"arm": name, "rows": task, "worst": r.worst, "sampled": r.sampled, "bound": r.bound,
-                         "q_rad": r.q.tolist(), "q_deg": np.rad2deg(r.q).tolist(), "per_fault": r.per_fault.tolist(),
-                         "samples": r.samples, "refined": args.refine, "seconds": time.perf_counter() - t0})
-            print(f"{name:6} {task:4}  worst {r.worst:.4f}  (samples {r.sampled:.4f}, bound {r.bound:.4f})  "
-                  f"q = [{', '.join(f'{v:.4f}' for v in r.q)}] rad", flush=True)
+    rows_out = []
+    for label, factory, rows, faults, seed in cases(args.seeds):
+        arm = factory()
+        t0 = time.perf_counter()
+        r = optimal_configuration(arm, rows=rows, samples=args.samples, starts=args.starts, refine=args.refine,
+                                  seed=seed, faults=faults)
+        seconds = time.perf_counter() - t0
+        J = arm.jacobian(r.q, rows=rows)
+        scalar = np.array([ftqp.relative_manipulability(J, [k]) for k in range(arm.n)])
+        m = J.shape[0]
+        rows_out.append({
+            "arm": label, "rows": rows, "faults": [k + 1 for k in r.faults], "seed": seed, "worst": r.worst,
+            "sampled": r.sampled, "bound": r.bound, "q_rad": r.q.tolist(), "q_deg": np.rad2deg(r.q).tolist(),
+            "per_fault": r.per_fault.tolist(), "active": [k + 1 for k in r.active], "stationarity": r.stationarity,
+            "scalar_max_difference": float(np.abs(scalar - r.per_fault).max()),
+            "manipulability": float(np.sqrt(np.linalg.det(J @ J.T))) if m < arm.n else 0.0,
+            "samples": r.samples, "starts": args.starts, "refined": args.refine, "seconds": seconds})
+        print(f"{label:16} {rows:4} faults {''.join(str(k + 1) for k in r.faults):7} seed {seed}: "
+              f"worst {r.worst:.6f} (samples {r.sampled:.4f}, bound {r.bound:.4f}), active "
+              f"{[k + 1 for k in r.active]}, KKT {r.stationarity:.1e}, q = "
+              f"[{', '.join(f'{v:.2f}' for v in np.rad2deg(r.q))}] deg, {seconds:.0f} s", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(rows, indent=1) + "\n")
+    args.out.write_text(json.dumps(rows_out, indent=1) + "\n")
     return 0
 
 

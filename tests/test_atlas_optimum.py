@@ -14,7 +14,7 @@ from ftqp.atlas.optimum import optimal_configuration
 @pytest.mark.parametrize(("arm_name", "rows"), [("paper_planar5", "xy"), ("panda", "full")])
 def test_refined_optimum_beats_its_samples_and_respects_the_bound(arm_name, rows):
     arm = models.get(arm_name)
-    res = optimal_configuration(arm, rows=rows, samples=1024, refine=2, seed=1)
+    res = optimal_configuration(arm, rows=rows, samples=1024, refine=2, seed=1, starts=32, iterations=150)
     J = arm.jacobian(res.q, rows=rows)
     per_fault = [ftqp.relative_manipulability(J, [k]) for k in range(arm.n)]
     np.testing.assert_allclose(res.per_fault, per_fault, rtol=1e-9, atol=1e-12)
@@ -35,6 +35,37 @@ def test_refined_optimum_beats_its_samples_and_respects_the_bound(arm_name, rows
 def test_planar_arm_reaches_the_bound():
     """A planar 4-joint arm of equal links has optimally fault-tolerant configurations (Roberts & Maciejewski)."""
     arm = ftqp.DHArm(a=[1.0, 1.0, 1.0, 1.0], alpha=np.zeros(4), d=np.zeros(4), name="planar4")
-    res = optimal_configuration(arm, rows="xy", samples=1024, refine=2, seed=0)
+    res = optimal_configuration(arm, rows="xy", samples=1024, refine=2, seed=0, starts=16, iterations=100)
     assert res.worst == pytest.approx(res.bound, abs=1e-6)
     np.testing.assert_allclose(res.per_fault, res.bound, atol=1e-6)
+
+
+def test_panda_optimum_is_a_kkt_point_with_its_active_faults():
+    """The Panda 6-row optimum (docs/atlas.md): a first-order maximum of the max-min problem."""
+    arm = models.panda()
+    res = optimal_configuration(arm, rows="full", samples=4096, refine=3, seed=0, starts=64, iterations=300)
+    assert res.worst == pytest.approx(0.3135472, abs=1e-6)
+    assert res.stationarity < 1e-6
+    J = arm.jacobian(res.q)
+    per_fault = np.array([ftqp.relative_manipulability(J, [k]) for k in range(arm.n)])
+    assert set(np.flatnonzero(per_fault <= res.worst + 1e-6)) == set(res.active)
+    # Four faults tie at the optimum (joints 3, 5, 6, 7): moving off it lowers one of them.
+    assert {2, 4, 5, 6} <= set(res.active)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = np.clip(res.q + 1e-3 * rng.standard_normal(arm.n), arm.q_min, arm.q_max)
+        J = arm.jacobian(q)
+        assert min(ftqp.relative_manipulability(J, [k]) for k in range(arm.n)) <= res.worst + 1e-9
+
+
+def test_subset_of_faults_skips_the_structurally_singular_elbow():
+    """iiwa7, 6-row: locking joint 4 always leaves a singular J_H; over the other six faults the optimum is not 0."""
+    arm = models.iiwa7()
+    res = optimal_configuration(arm, rows="full", samples=2048, refine=2, seed=0, starts=32, iterations=150,
+                                faults=[0, 1, 2, 4, 5, 6])
+    assert res.faults == (0, 1, 2, 4, 5, 6)
+    assert res.per_fault[3] < 1e-10
+    J = arm.jacobian(res.q)
+    others = [ftqp.relative_manipulability(J, [k]) for k in res.faults]
+    assert res.worst == pytest.approx(min(others), rel=1e-9)
+    assert 0.1 < res.worst <= res.bound == pytest.approx(np.sqrt(1 / 6))

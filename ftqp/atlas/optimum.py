@@ -1,16 +1,24 @@
 """Optimally fault-tolerant configurations: the largest worst-case relative manipulability.
 
 The worst case over single faults, ``min_k rel_k(q)`` with ``rel_k = ||z_k||`` (the
-rows of an orthonormal null-space basis of ``J``), is at most ``sqrt((n - m) / n)``
-because ``sum_k ||z_k||^2 = n - m`` (Roberts & Maciejewski); configurations that reach
-it are *optimally fault tolerant*. Spatial arms generally do not reach it within their
-joint limits (Roberts, Yu & Maciejewski, T-RO 2008), so the bound is reported beside
-the best configuration found.
+rows of an orthonormal null-space basis ``Z`` of ``J``; ``rel_k^2 = 1 - P_kk`` with
+``P = pinv(J) J``), is at most ``sqrt((n - m) / n)`` because ``trace(P) = m``, i.e.
+``sum_k ||z_k||^2 = n - m`` (Roberts & Maciejewski); configurations that reach it are
+*optimally fault tolerant*. Spatial arms generally do not reach it within their joint
+limits (Roberts, Yu & Maciejewski, T-RO 2008), so the bound is reported beside the
+best configuration found.
 
-The search: a scrambled Sobol' sample of the joint box, evaluated in vectorised
-chunks; then, from the best samples, a local refinement of the max-min problem in its
-epigraph form (maximise ``t`` subject to ``rel_k(q) >= t``, ``q`` within the joint
-limits) by SLSQP, and a Nelder-Mead polish of ``min_k rel_k`` for the best.
+The search (docs/atlas.md):
+
+1. a scrambled Sobol' sample of the joint box, evaluated in vectorised chunks;
+2. from the ``starts`` best samples at once, a projected gradient ascent (Adam
+   steps) of a soft minimum of ``rel_k^2`` (smooth, unlike ``rel_k`` at 0), its
+   gradients by central differences over the whole batch in one Jacobian call;
+3. from the ``refine`` best distinct ascents, SLSQP on the epigraph form (maximise
+   ``t`` subject to ``rel_k(q)^2 >= t``, ``q`` within the joint limits);
+4. a first-order check of the result: the smallest convex combination of the
+   gradients of the active ``rel_k^2``, projected on the directions the joint
+   limits leave free (zero at a local maximum of the max-min problem).
 """
 
 from __future__ import annotations
@@ -18,12 +26,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import minimize, nnls
 
-from .measures import Task, evaluate
-from .sampling import Sampler, joint_box, sample
+from ..arms import joint_box
+from .kernels import null_space_qr
+from .sampling import Sampler, sample
 
 CHUNK = 1 << 14
+STEP = 1e-6
+"""Central-difference step (rad or m) of the gradients of ``rel_k^2``."""
+ACTIVE = 1e-6
+"""Faults whose ``rel_k`` is within this of the worst case count as active."""
 
 
 @dataclass(frozen=True)
@@ -35,14 +48,21 @@ class OptimumResult:
     q : numpy.ndarray, shape (n,)
         The configuration (rad or m), within the joint limits.
     worst : float
-        ``min_k`` relative manipulability over the single faults at ``q``.
+        ``min_k`` relative manipulability over the considered single faults at ``q``.
     per_fault : numpy.ndarray, shape (n,)
-        Relative manipulability of each single fault at ``q`` (joint k 0-based).
+        Relative manipulability of each single fault at ``q`` (joint k 0-based), all joints.
     bound : float
-        ``sqrt((n - m) / n)``.
+        ``sqrt((n - m) / n)``, or ``min(1, sqrt((n - m) / len(faults)))`` for a subset of faults.
     sampled : float
         The best worst case among the samples, before refinement.
     samples : int
+    faults : tuple of int
+        The joints (0-based) whose faults the worst case is taken over.
+    active : tuple of int
+        The faults within :data:`ACTIVE` of the worst case at ``q``.
+    stationarity : float
+        ``min ||sum_k lambda_k grad rel_k^2||`` over convex weights of the active faults,
+        on the joints not at a limit, over ``max_k ||grad rel_k^2||``: zero at a local maximum.
     """
 
     q: np.ndarray
@@ -51,14 +71,109 @@ class OptimumResult:
     bound: float
     sampled: float
     samples: int
+    faults: tuple[int, ...]
+    active: tuple[int, ...]
+    stationarity: float
 
 
-def _single_faults(arm, q: np.ndarray, task: Task) -> np.ndarray:
-    return evaluate(arm, np.atleast_2d(q), task)["relative_manipulability"]
+class _Problem:
+    """``rel_k(q)^2`` of the considered faults, and their gradients, for stacks of configurations."""
+
+    def __init__(self, arm, rows, frame, faults):
+        self.arm, self.rows, self.frame = arm, rows, frame
+        self.faults = np.asarray(faults, dtype=int)
+        self.lo, self.hi = joint_box(arm)
+
+    def squares(self, q: np.ndarray, every: bool = False) -> np.ndarray:
+        """``rel_k^2`` (C, faults), or of every joint; 0 where ``J`` is singular (no null-space meaning)."""
+        J = self.arm.jacobian(np.atleast_2d(q), frame=self.frame, rows=self.rows)
+        diag, Z = null_space_qr(J)
+        out = np.einsum("cnd,cnd->cn", Z, Z)
+        out[~(np.prod(np.abs(diag), axis=1) > 0)] = 0.0
+        return out if every else out[:, self.faults]
+
+    def gradients(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``rel_k^2`` (C, F) and its gradients (C, n, F), by central differences in one batch."""
+        C, n = q.shape
+        E = STEP * np.eye(n)
+        r = self.squares(np.concatenate([q, (q[:, None, :] + E).reshape(-1, n), (q[:, None, :] - E).reshape(-1, n)]))
+        plus, minus = r[C:C + C * n].reshape(C, n, -1), r[C + C * n:].reshape(C, n, -1)
+        return r[:C], (plus - minus) / (2 * STEP)
+
+
+def _sampled(problem: _Problem, arm, samples: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Worst ``rel_k^2`` of every Sobol' sample, and the samples."""
+    qs, worst = [], []
+    for start in range(0, samples, CHUNK):
+        q = sample(Sampler.SOBOL, arm, samples, seed, start, min(start + CHUNK, samples))
+        qs.append(q)
+        worst.append(problem.squares(q).min(axis=1))
+    return np.concatenate(worst), np.concatenate(qs)
+
+
+def _ascend(problem: _Problem, q: np.ndarray, iterations: int, rate: float = 0.02) -> np.ndarray:
+    """Projected Adam ascent of the soft minimum of ``rel_k^2`` from every row of ``q`` at once."""
+    m1, m2 = np.zeros_like(q), np.zeros_like(q)
+    for it in range(1, iterations + 1):
+        r, g = problem.gradients(q)
+        # The soft minimum sharpens as the ascent goes (beta on rel^2, which lies in [0, 1]).
+        beta = 50.0 + 3.0 * it
+        w = np.exp(-beta * (r - r.min(axis=1, keepdims=True)))
+        grad = np.einsum("cf,cjf->cj", w / w.sum(axis=1, keepdims=True), g)
+        m1 = 0.9 * m1 + 0.1 * grad
+        m2 = 0.999 * m2 + 0.001 * grad**2
+        step = rate * 0.995**it * (m1 / (1 - 0.9**it)) / (np.sqrt(m2 / (1 - 0.999**it)) + 1e-12)
+        q = np.clip(q + step, problem.lo, problem.hi)
+    return q
+
+
+def _polish(problem: _Problem, q0: np.ndarray) -> np.ndarray:
+    """SLSQP on the epigraph form: maximise ``t`` with ``rel_k(q)^2 >= t`` inside the joint limits."""
+    n = q0.size
+
+    def constraints(x):
+        return problem.squares(x[:n])[0] - x[n]
+
+    def jacobian(x):
+        _, g = problem.gradients(x[None, :n])
+        return np.hstack([g[0].T, -np.ones((problem.faults.size, 1))])
+
+    x0 = np.append(q0, problem.squares(q0)[0].min())
+    res = minimize(lambda x: -x[n], x0, jac=lambda x: -np.eye(n + 1)[n], method="SLSQP",
+                   bounds=[*zip(problem.lo, problem.hi, strict=True), (0.0, 1.0)],
+                   constraints=[{"type": "ineq", "fun": constraints, "jac": jacobian}],
+                   options={"maxiter": 500, "ftol": 1e-15})
+    q = np.clip(res.x[:n], problem.lo, problem.hi)
+    return q if problem.squares(q)[0].min() >= x0[n] else q0
+
+
+def _stationarity(problem: _Problem, q: np.ndarray, active: np.ndarray) -> float:
+    """The first-order (KKT) residual of the max-min problem at ``q``, relative to the gradients.
+
+    At a local maximum some convex combination ``c = sum_k lambda_k grad rel_k^2`` of the
+    active faults' gradients vanishes on the joints inside their limits and points out of
+    the box on the others (``c_j <= 0`` at a lower limit, ``>= 0`` at an upper one):
+    non-negative least squares over ``lambda`` and the limit multipliers.
+    """
+    _, g = problem.gradients(q[None])
+    g = g[0][:, active]  # (n, active)
+    span = problem.hi - problem.lo
+    side = np.where(q <= problem.lo + 1e-9 * span, 1.0, np.where(q >= problem.hi - 1e-9 * span, -1.0, 0.0))
+    limits = np.flatnonzero(side)
+    S = np.zeros((q.size, limits.size))
+    S[limits, np.arange(limits.size)] = side[limits]  # c_j + side_j mu_j = 0, mu_j >= 0
+    weight = 1e3  # the row sum(lambda) = 1, weighted to hold closely
+    A = np.vstack([np.hstack([g, S]), np.hstack([weight * np.ones(g.shape[1]), np.zeros(limits.size)])])
+    rhs = np.zeros(A.shape[0])
+    rhs[-1] = weight
+    x, _ = nnls(A, rhs)
+    residual = np.linalg.norm(A[:-1] @ x)
+    return float(residual / max(np.linalg.norm(g, axis=0).max(), np.finfo(float).tiny))
 
 
 def optimal_configuration(arm, rows="full", frame: str = "base", samples: int = 200_000, refine: int = 12,
-                          seed: int = 0) -> OptimumResult:
+                          seed: int = 0, starts: int = 500, iterations: int = 300,
+                          faults=None) -> OptimumResult:
     """Search the joint box of ``arm`` for the configuration of largest worst-case relative manipulability.
 
     Parameters
@@ -70,46 +185,41 @@ def optimal_configuration(arm, rows="full", frame: str = "base", samples: int = 
     samples : int
         Size of the Sobol' sample.
     refine : int
-        Number of the best samples refined locally.
+        Number of the best distinct ascents refined by SLSQP.
     seed : int
         Seed of the Sobol' scrambling.
+    starts : int
+        Number of the best samples ascended at once (step 2 of the module's search).
+    iterations : int
+        Ascent steps.
+    faults : sequence of int, optional
+        Joints (0-based) whose single faults count; all by default.
     """
-    task = Task(rows=rows, frame=frame, max_faults=1, measures=("relative_manipulability",)).checked(arm)
-    lo, hi = joint_box(arm)
-    worst = np.empty(samples)
-    for start in range(0, samples, CHUNK):
-        q = sample(Sampler.SOBOL, arm, samples, seed, start, min(start + CHUNK, samples))
-        worst[start:start + q.shape[0]] = np.nan_to_num(_single_faults(arm, q, task).min(axis=1))
-    best = np.argsort(worst)[::-1][:refine]
-    starts = np.vstack([sample(Sampler.SOBOL, arm, samples, seed, int(i), int(i) + 1) for i in best])
     n = arm.n
-
-    def constraints(x):
-        return np.nan_to_num(_single_faults(arm, x[:n], task)[0]) - x[n]
-
-    def negative_worst(q):
-        inside = np.clip(q, lo, hi)
-        # Outside the box the value is the clipped configuration's, made worse by the distance.
-        return -np.nan_to_num(_single_faults(arm, inside, task)[0].min()) + np.sum((q - inside) ** 2)
-
-    candidates = []
-    for q0 in starts:
-        x0 = np.append(q0, -negative_worst(q0))
-        res = minimize(lambda x: -x[n], x0, jac=lambda x: -np.eye(n + 1)[n], method="SLSQP",
-                       bounds=[*zip(lo, hi, strict=True), (0.0, 1.0)],
-                       constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 300, "ftol": 1e-12})
-        q = np.clip(res.x[:n], lo, hi)
-        candidates.append((-negative_worst(q), q))
-    value, q = max(candidates, key=lambda c: c[0])
-    polish = minimize(negative_worst, q, method="Nelder-Mead",
-                      options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 20000, "adaptive": True})
-    q_polished = np.clip(polish.x, lo, hi)
-    if -negative_worst(q_polished) > value:
-        q = q_polished
-    per_fault = _single_faults(arm, q, task)[0]
-    m = arm.jacobian(q, frame=frame, rows=rows).shape[0]
-    return OptimumResult(q=q, worst=float(per_fault.min()), per_fault=per_fault, bound=float(np.sqrt((n - m) / n)),
-                         sampled=float(worst[best[0]]), samples=int(samples))
+    faults = tuple(range(n)) if faults is None else tuple(sorted({int(k) for k in faults}))
+    problem = _Problem(arm, rows, frame, faults)
+    worst, Q = _sampled(problem, arm, int(samples), seed)
+    best = np.argsort(worst)[::-1][:max(int(starts), int(refine), 1)]
+    q = _ascend(problem, Q[best], int(iterations))
+    ascended = problem.squares(q).min(axis=1)
+    order = np.argsort(ascended)[::-1]
+    picked: list[int] = []
+    for i in order:  # distinct values: ascents that met at one optimum are polished once
+        if all(abs(ascended[i] - ascended[j]) > 1e-9 for j in picked):
+            picked.append(int(i))
+        if len(picked) >= refine:
+            break
+    polished = [_polish(problem, q[i]) for i in picked]
+    q_best = max(polished, key=lambda x: problem.squares(x)[0].min())
+    per_fault = np.sqrt(problem.squares(q_best, every=True)[0])
+    value = float(per_fault[list(faults)].min())
+    active = np.flatnonzero(per_fault[list(faults)] <= value + ACTIVE)
+    m = arm.jacobian(q_best, frame=frame, rows=rows).shape[0]
+    bound = np.sqrt((n - m) / n) if len(faults) == n else min(1.0, np.sqrt((n - m) / len(faults)))
+    return OptimumResult(q=q_best, worst=value, per_fault=per_fault, bound=float(bound),
+                         sampled=float(np.sqrt(max(worst[best[0]], 0.0))), samples=int(samples), faults=faults,
+                         active=tuple(int(faults[k]) for k in active),
+                         stationarity=_stationarity(problem, q_best, active))
 
 
 __all__ = ["OptimumResult", "optimal_configuration"]
