@@ -12,7 +12,9 @@ per-fault values are recomputed with ftqp's scalar ``relative_manipulability``
   the same DH table on the box [-pi, pi]^7), which tells whether the limits bind;
 - iiwa7 and PA-10, 6-row, over the six faults other than the elbow (joint 4), whose
   fault leaves a singular J_H at every configuration;
-- with the ``urdf`` extra, URDF arms (``ftqp.models.robot``): Kinova Gen3 and xArm 7.
+- with the ``urdf`` extra, URDF arms (``ftqp.models.robot``): Kinova Gen3 and xArm 7;
+- where an optimum is near-singular (manipulability under 1 % of the arm's median over
+  the joint box), the search again with a floor of 10 % of that median.
 
 Writes ``benchmarks/results/atlas_optimum.json``.
 
@@ -30,12 +32,17 @@ import numpy as np
 
 import ftqp
 from ftqp import models
+from ftqp.atlas import Sampler, sample
 from ftqp.atlas.optimum import optimal_configuration
 from ftqp.errors import FtqpError
 
 OUT = Path(__file__).resolve().parent / "results" / "atlas_optimum.json"
 NOT_ELBOW = (0, 1, 2, 4, 5, 6)
 URDF_ARMS = ("gen3", "xarm7")
+SINGULAR = 1e-2
+"""An optimum whose manipulability is below this fraction of the arm's median is near-singular..."""
+FLOOR = 0.1
+"""...and is searched again with ``min_manipulability`` this fraction of the median."""
 
 
 def panda_no_limits() -> ftqp.DHArm:
@@ -63,6 +70,34 @@ def cases(seeds: int):
     return out
 
 
+def median_manipulability(arm, rows, count: int = 20_000) -> float:
+    """Median ``sqrt(det(J J^T))`` over uniform samples of the joint box (task units)."""
+    q = sample(Sampler.UNIFORM, arm, count, 0, 0, count)
+    J = arm.jacobian(q, rows=rows)
+    return float(np.median(np.sqrt(np.abs(np.linalg.det(J @ np.swapaxes(J, 1, 2))))))
+
+
+def search(arm, label, rows, faults, seed, floor, median, args) -> dict:
+    """One search, its independent check with the scalar measure, as a JSON row (joints 1-based)."""
+    t0 = time.perf_counter()
+    r = optimal_configuration(arm, rows=rows, samples=args.samples, starts=args.starts, refine=args.refine,
+                              seed=seed, faults=faults, min_manipulability=floor)
+    seconds = time.perf_counter() - t0
+    J = arm.jacobian(r.q, rows=rows)
+    scalar = np.array([ftqp.relative_manipulability(J, [k]) for k in range(arm.n)])
+    print(f"{label:16} {rows:4} faults {''.join(str(k + 1) for k in r.faults):7} seed {seed} floor "
+          f"{floor / median:.1f} x median: worst {r.worst:.6f} (samples {r.sampled:.4f}, bound {r.bound:.4f}), "
+          f"active {[k + 1 for k in r.active]}, KKT {r.stationarity:.1e}, manipulability "
+          f"{r.manipulability / median:.2g} x median, q = [{', '.join(f'{v:.2f}' for v in np.rad2deg(r.q))}] deg, "
+          f"{seconds:.0f} s", flush=True)
+    return {"arm": label, "rows": rows, "faults": [k + 1 for k in r.faults], "seed": seed,
+            "min_manipulability": floor, "median_manipulability": median, "worst": r.worst, "sampled": r.sampled,
+            "bound": r.bound, "q_rad": r.q.tolist(), "q_deg": np.rad2deg(r.q).tolist(),
+            "per_fault": r.per_fault.tolist(), "active": [k + 1 for k in r.active], "stationarity": r.stationarity,
+            "scalar_max_difference": float(np.abs(scalar - r.per_fault).max()), "manipulability": r.manipulability,
+            "samples": r.samples, "starts": args.starts, "refined": args.refine, "seconds": seconds}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=200_000)
@@ -74,24 +109,15 @@ def main(argv=None) -> int:
     rows_out = []
     for label, factory, rows, faults, seed in cases(args.seeds):
         arm = factory()
-        t0 = time.perf_counter()
-        r = optimal_configuration(arm, rows=rows, samples=args.samples, starts=args.starts, refine=args.refine,
-                                  seed=seed, faults=faults)
-        seconds = time.perf_counter() - t0
-        J = arm.jacobian(r.q, rows=rows)
-        scalar = np.array([ftqp.relative_manipulability(J, [k]) for k in range(arm.n)])
-        m = J.shape[0]
-        rows_out.append({
-            "arm": label, "rows": rows, "faults": [k + 1 for k in r.faults], "seed": seed, "worst": r.worst,
-            "sampled": r.sampled, "bound": r.bound, "q_rad": r.q.tolist(), "q_deg": np.rad2deg(r.q).tolist(),
-            "per_fault": r.per_fault.tolist(), "active": [k + 1 for k in r.active], "stationarity": r.stationarity,
-            "scalar_max_difference": float(np.abs(scalar - r.per_fault).max()),
-            "manipulability": float(np.sqrt(np.linalg.det(J @ J.T))) if m < arm.n else 0.0,
-            "samples": r.samples, "starts": args.starts, "refined": args.refine, "seconds": seconds})
-        print(f"{label:16} {rows:4} faults {''.join(str(k + 1) for k in r.faults):7} seed {seed}: "
-              f"worst {r.worst:.6f} (samples {r.sampled:.4f}, bound {r.bound:.4f}), active "
-              f"{[k + 1 for k in r.active]}, KKT {r.stationarity:.1e}, q = "
-              f"[{', '.join(f'{v:.2f}' for v in np.rad2deg(r.q))}] deg, {seconds:.0f} s", flush=True)
+        median = median_manipulability(arm, rows)
+        floor = 0.0
+        while True:
+            row = search(arm, label, rows, faults, seed, floor, median, args)
+            rows_out.append(row)
+            # At a near-singular optimum (a ratio of vanishing determinants), search again with a floor.
+            if floor or row["manipulability"] >= SINGULAR * median:
+                break
+            floor = FLOOR * median
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(rows_out, indent=1) + "\n")
     return 0

@@ -9,6 +9,7 @@ import ftqp
 from ftqp import models
 from ftqp.atlas import Sampler, Task, evaluate, sample
 from ftqp.atlas.optimum import optimal_configuration
+from ftqp.errors import InputError
 
 
 @pytest.mark.parametrize(("arm_name", "rows"), [("paper_planar5", "xy"), ("panda", "full")])
@@ -69,3 +70,27 @@ def test_subset_of_faults_skips_the_structurally_singular_elbow():
     others = [ftqp.relative_manipulability(J, [k]) for k in res.faults]
     assert res.worst == pytest.approx(min(others), rel=1e-9)
     assert 0.1 < res.worst <= res.bound == pytest.approx(np.sqrt(1 / 6))
+
+
+def test_manipulability_floor_keeps_the_optimum_off_the_singularity():
+    """PA-10, 3-row: its largest worst case is approached stretched out (J singular); a floor moves it away."""
+    arm = models.pa10()
+    rng = np.random.default_rng(0)
+    J = arm.jacobian(rng.uniform(arm.q_min, arm.q_max, (2000, arm.n)), rows="xyz")
+    floor = 0.1 * np.median(np.sqrt(np.linalg.det(J @ np.swapaxes(J, 1, 2))))
+    kw = {"rows": "xyz", "samples": 4096, "refine": 2, "seed": 0, "starts": 32, "iterations": 150}
+    free = optimal_configuration(arm, **kw)
+    held = optimal_configuration(arm, min_manipulability=floor, **kw)
+    J_held = arm.jacobian(held.q, rows="xyz")
+    assert held.manipulability == pytest.approx(np.sqrt(np.linalg.det(J_held @ J_held.T)), rel=1e-9)
+    assert free.manipulability < floor <= held.manipulability * (1 + 1e-9)
+    assert held.worst == pytest.approx(min(ftqp.relative_manipulability(J_held, [k]) for k in range(arm.n)),
+                                       rel=1e-9)
+    assert 0.0 < held.worst <= free.worst
+
+
+@pytest.mark.parametrize("bad", [{"faults": [7]}, {"faults": []}, {"min_manipulability": -1.0},
+                                 {"min_manipulability": float("nan")}])
+def test_bad_search_arguments_are_refused(bad):
+    with pytest.raises(InputError):
+        optimal_configuration(models.panda(), samples=64, starts=4, iterations=2, **bad)
