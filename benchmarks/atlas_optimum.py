@@ -13,6 +13,8 @@ per-fault values are recomputed with ftqp's scalar ``relative_manipulability``
 - iiwa7 and PA-10, 6-row, over the six faults other than the elbow (joint 4), whose
   fault leaves a singular J_H at every configuration;
 - with the ``urdf`` extra, URDF arms (``ftqp.models.robot``): Kinova Gen3 and xArm 7;
+- an upper bound on the Panda's 6-row worst case from its spherical shoulder
+  (:func:`shoulder_bound`);
 - where an optimum is near-singular (manipulability under 1 % of the arm's median over
   the joint box), the search again with a floor of 10 % of that median.
 
@@ -33,6 +35,7 @@ import numpy as np
 import ftqp
 from ftqp import models
 from ftqp.atlas import Sampler, sample
+from ftqp.atlas.kernels import null_space_qr
 from ftqp.atlas.optimum import optimal_configuration
 from ftqp.errors import FtqpError
 
@@ -98,6 +101,44 @@ def search(arm, label, rows, faults, seed, floor, median, args) -> dict:
             "samples": r.samples, "starts": args.starts, "refined": args.refine, "seconds": seconds}
 
 
+def shoulder_bound(arm, grid: int = 120) -> dict:
+    """An upper bound on the 6-row worst case of an arm whose joints 1-3 meet at a point (docs/atlas.md).
+
+    With a spherical shoulder the self-motion's distal part ``z_4..z_7 = s b`` has a
+    unit direction ``b`` fixed by ``q4, q5, q6``; ``t <= s min_k |b_k|`` and
+    ``3 t^2 <= 1 - s^2`` give ``t^2 <= B^2 / (1 + 3 B^2)``, ``B = min_k |b_k|``,
+    maximised here over a ``grid^3`` grid of ``q4, q5, q6`` within the limits.
+    """
+    lo, hi = arm.q_min, arm.q_max
+    axes = [np.linspace(lo[j], hi[j], grid) for j in (3, 4, 5)]
+    G = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    best, at, spread = 0.0, None, 0.0
+    for start in range(0, G.shape[0], 1 << 16):
+        part = G[start:start + (1 << 16)]
+        q = np.zeros((part.shape[0], arm.n))
+        q[:, 1] = 0.3  # off the shoulder singularity q2 = 0, where joints 1 and 3 align
+        q[:, 3:6] = part
+        q_moved = q.copy()
+        q_moved[:, :3] = (0.7, -0.4, 1.1)  # the direction b must not depend on q1..q3
+        (d, Z), (d_moved, Z_moved) = (null_space_qr(arm.jacobian(x)) for x in (q, q_moved))
+        # Where J is singular the null space is not a line and rel_k is undefined: left out.
+        regular = np.minimum(np.prod(np.abs(d), axis=1), np.prod(np.abs(d_moved), axis=1)) > 1e-9
+        b, b_moved = np.abs(Z[regular, 3:, 0]), np.abs(Z_moved[regular, 3:, 0])
+        b /= np.linalg.norm(b, axis=1, keepdims=True)
+        b_moved /= np.linalg.norm(b_moved, axis=1, keepdims=True)
+        spread = max(spread, float(np.abs(b - b_moved).max()))
+        part = part[regular]
+        B = b.min(axis=1)
+        f = np.sqrt(B**2 / (1 + 3 * B**2))
+        i = int(np.argmax(f))
+        if f[i] > best:
+            best, at = float(f[i]), part[i]
+    print(f"{arm.name} shoulder bound on a {grid}^3 grid: {best:.4f} at q4..q6 = {np.rad2deg(at).round(2)} deg "
+          f"(b independent of q1..q3 to {spread:.1e})", flush=True)
+    return {"arm": arm.name, "grid": grid, "bound": best, "q456_deg": np.rad2deg(at).tolist(),
+            "direction_spread": spread}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=200_000)
@@ -118,8 +159,9 @@ def main(argv=None) -> int:
             if floor or row["manipulability"] >= SINGULAR * median:
                 break
             floor = FLOOR * median
+    result = {"searches": rows_out, "panda_shoulder_bound": shoulder_bound(models.panda())}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(rows_out, indent=1) + "\n")
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
     return 0
 
 
