@@ -16,7 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))  # the benchmarks package, imported by a gallery example
+sys.path.insert(0, str(ROOT))  # this checkout's ftqp, even where another one is installed
 
 from sphinx.util.logging import get_node_location  # noqa: E402
 from sphinx.util.nodes import make_refnode  # noqa: E402
@@ -49,7 +49,8 @@ nitpick_ignore_regex = [
     ("py:class", r"(numpy|np|scipy|qpsolvers|casadi|dask|distributed|zarr|pandas|pinocchio|matplotlib)\b.*"),
     # The standard library's, likewise.
     ("py:class", r"(collections|pathlib|enum|abc|typing|os|concurrent|threading)\..*"),
-    ("py:class", r"(dict|list|tuple|set|type)\[.*"),
+    # Sphinx splits a string annotation "dict[str, ...]" at its comma and looks up "dict[str".
+    ("py:class", r"dict\[str"),
 ]
 
 # numpydoc renders the docstrings (all in its format); type hints go in the signatures.
@@ -64,7 +65,6 @@ autosummary_imported_members = True
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
-suppress_warnings = ["myst.header"]
 
 html_theme = "furo"
 html_title = f"ftqp {release}"
