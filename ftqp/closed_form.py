@@ -221,7 +221,7 @@ def closed_form(
     .. math::
 
         {}^S u^{\mathrm{opt}} = J_H^{+}\, b \qquad \text{(Eq. 56)}, \qquad
-        \delta \dot x_{\min} = \left(J_H J_H^{+} - I\right) b \qquad \text{(Eq. 57)}.
+        \Delta \dot x_{\min} = \left(J_H J_H^{+} - I\right) b \qquad \text{(Eq. 57)}.
 
     Parameters
     ----------
