@@ -155,6 +155,18 @@ def chunk_costs(arm, chunk: int = DEFAULT_CHUNK, repeats: int = 5) -> dict:
         shutil.rmtree(root, ignore_errors=True)
 
 
+def idle_worker_cpu(seconds: float = 5.0) -> float:
+    """CPU seconds per second an idle ``LocalCluster`` worker uses (event loop, heartbeats, memory monitor)."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster, set_as_default=False) as client:
+        time.sleep(1.0)
+        before = _cpu_seconds(client)
+        time.sleep(seconds)
+        return (_cpu_seconds(client) - before) / seconds
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--configs", type=int, default=1_000_000)
@@ -194,10 +206,12 @@ def main(argv=None) -> int:
                 runs[name].append(rate)
                 cpu[name].append(us)
             print({k: f"{v[-1]:,.0f}" for k, v in runs.items()}, flush=True)
-    rates = {k: {"median": float(np.median(runs[k])), "runs": runs[k],
+    # The best repeat is the one least slowed by other users: under load it is the closest to an idle machine.
+    rates = {k: {"median": float(np.median(runs[k])), "best": float(np.max(runs[k])), "runs": runs[k],
                  "cpu_us_per_config": float(np.median(cpu[k]))} for k in names}
     result["rates"] = rates
     result["speedup_2_over_1"] = rates["local_2"]["median"] / rates["local_1"]["median"]
+    result["speedup_2_over_1_best"] = rates["local_2"]["best"] / rates["local_1"]["best"]
     result["speedup_threads_2_over_1"] = rates["threads_2"]["median"] / rates["threads_1"]["median"]
     result["speedup_tuned_over_untuned"] = rates["local_1"]["median"] / rates["local_1_untuned"]["median"]
     # What a task costs beyond its compute and write (scheduling, serialisation, store set-up), in CPU time.
@@ -208,7 +222,8 @@ def main(argv=None) -> int:
     for k, v in rates.items():
         print(f"{k}: {v['median']:,.0f} configurations/s (median of {args.repeats}), "
               f"{v['cpu_us_per_config']:.2f} CPU us per configuration", flush=True)
-    print(f"2 workers / 1 worker: {result['speedup_2_over_1']:.2f}x; threads 2 / 1: "
+    print(f"2 workers / 1 worker: {result['speedup_2_over_1']:.2f}x (best repeats "
+          f"{result['speedup_2_over_1_best']:.2f}x); threads 2 / 1: "
           f"{result['speedup_threads_2_over_1']:.2f}x; tuned / untuned: {result['speedup_tuned_over_untuned']:.2f}x; "
           f"overhead per chunk (CPU s) {result['overhead_cpu_per_chunk_s']}", flush=True)
     if args.large:
@@ -226,6 +241,7 @@ def main(argv=None) -> int:
                   f"store {size / 2**30:.2f} GiB", flush=True)
         finally:
             shutil.rmtree(root, ignore_errors=True)
+    result["idle_worker_cpu_per_s"] = idle_worker_cpu()
     result["load_average_after"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
