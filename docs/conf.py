@@ -18,6 +18,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))  # this checkout's ftqp, even where another one is installed
 
+from sphinx.errors import PycodeError  # noqa: E402
+from sphinx.ext import autosummary  # noqa: E402
+from sphinx.pycode import ModuleAnalyzer  # noqa: E402
 from sphinx.util.logging import get_node_location  # noqa: E402
 from sphinx.util.nodes import make_refnode  # noqa: E402
 
@@ -61,6 +64,8 @@ autodoc_typehints = "signature"
 autodoc_member_order = "bysource"
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autosummary_generate = True
+# The paper's "(Eq. 56)" and "Sec. 5.3" end no sentence of the API tables' one-line summaries.
+autosummary.WELL_KNOWN_ABBREVIATIONS = (*autosummary.WELL_KNOWN_ABBREVIATIONS, "Eq.", "Eqs.", "Sec.")
 autosummary_imported_members = True
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -161,6 +166,29 @@ def _resolve_python_reference(app, env, node, contnode):
     return None
 
 
+def _docstring_of_reexported_data(app, what, name, obj, options, lines):
+    """Give a constant that a package re-exports (``ftqp.ZERO_JUMP_CONDITIONS``) its docstring from where it is defined.
+
+    Sphinx reads the docstring of a module-level constant from the source of the module that
+    documents it, and ``ftqp/__init__.py`` only imports it; without it, the page would show the
+    docstring of ``dict``.
+    """
+    own = [line for line in lines if line.strip()]
+    of_its_type = [line.strip() for line in (type(obj).__doc__ or "").splitlines() if line.strip()]
+    if what not in ("data", "attribute") or (own and [line.strip() for line in own] != of_its_type):
+        return  # a docstring of its own (not the one of dict or tuple that autodoc falls back on)
+    short = name.rpartition(".")[2]
+    for modname, module in sorted(sys.modules.items()):
+        if modname.startswith("ftqp.") and getattr(module, short, None) is obj and modname != name.rpartition(".")[0]:
+            try:
+                docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
+            except PycodeError:
+                continue
+            if ("", short) in docs:
+                lines[:] = list(docs[("", short)])
+                return
+
+
 # Links that point out of docs/ on GitHub, rewritten to the site's page for the same file.
 LINKS = {
     "](../benchmarks/results/REPORT.md)": "](benchmarks.md)",
@@ -184,6 +212,7 @@ def _rewrite_include(app, relative_path, parent_docname, content):
 
 
 def setup(app):
+    app.connect("autodoc-process-docstring", _docstring_of_reexported_data, priority=400)  # before numpydoc
     app.connect("source-read", _rewrite_source)
     app.connect("include-read", _rewrite_include)
     app.connect("missing-reference", _resolve_python_reference)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import inspect
 import io
 import re
 import subprocess
@@ -115,6 +116,12 @@ def test_every_public_name_has_an_api_page(site):
         assert page.is_file(), (name, uri)
         if name not in ("__version__",):  # each class, function, constant and module: a page of its own
             assert page.stem == f"ftqp.{name}" or page.stem == name, (name, uri)
+            text = re.sub(r"<[^>]+>", " ", page.read_text(encoding="utf-8"))
+            obj = getattr(ftqp, name)
+            doc = inspect.getdoc(obj) if inspect.isroutine(obj) or inspect.isclass(obj) or inspect.ismodule(obj) \
+                else "Why the jump is zero"  # the one constant: its docstring is in ftqp/closed_form.py
+            words = re.findall(r"[A-Za-z]{3,}", re.sub(r":\w+:", "", doc.splitlines()[0]))[:4]
+            assert words and all(word in text for word in words), (name, words)  # the page shows its docstring
 
 
 def test_math_renders_offline(site):
