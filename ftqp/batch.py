@@ -221,7 +221,18 @@ def _svd_route(Jz, mask, b, rtol):
 
 
 def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchResult:
-    """Closed-form optimal mapping (Eq. 56-57) of ``B`` faults at once.
+    r"""Closed-form optimal mapping (Eq. 56-57) of ``B`` faults at once.
+
+    Each member's locked columns are zeroed rather than deleted (docs/math.md): with
+    :math:`J_z` the Jacobian with zeros on the locked columns, :math:`J_z^{+}` has zero
+    rows there and :math:`J_H^{+}` elsewhere. A member of full row rank and moderate
+    condition number takes the right inverse of Eq. 30,
+
+    .. math::
+
+        u = J_z^T \left(J_z J_z^T\right)^{-1} b \qquad \text{(Eq. 30)},
+
+    the others the SVD of their compact :math:`J_H`, as :func:`ftqp.closed_form` does.
 
     Parameters
     ----------
