@@ -122,7 +122,7 @@ def solve_qr(J_H: np.ndarray, b: np.ndarray, rtol: float) -> tuple[np.ndarray, i
 
 @dataclass(frozen=True)
 class MappingResult:
-    """The closed-form mapping of one fault.
+    r"""The closed-form mapping of one fault.
 
     Attributes
     ----------
@@ -135,14 +135,14 @@ class MappingResult:
         Joint velocities after the fault: ``qd + u`` on healthy joints, 0 on
         locked ones (rad/s).
     jump : numpy.ndarray, shape (m,)
-        End-effector velocity jump ``J qd_after - J qd`` (Eq. 57), m/s for
-        position rows.
+        End-effector velocity jump :math:`J \dot q^{\mathrm{after}} - J \dot q`
+        (Eq. 57), m/s for position rows.
     jump_norm : float
-        ``||jump||``.
+        :math:`\lVert \Delta \dot x \rVert`, the norm of ``jump``.
     lost_contribution : numpy.ndarray, shape (m,)
-        ``b = sum_{k in S} j_k qd_k``.
+        :math:`b = \sum_{k \in S} j_k \dot q_k`.
     xd : numpy.ndarray, shape (m,)
-        End-effector velocity before the fault, ``J qd``.
+        End-effector velocity before the fault, :math:`\dot x = J \dot q`.
     reduced_jacobian : numpy.ndarray, shape (m, n - r)
         ``J_H``.
     shape : {"square", "fat", "skinny"}
@@ -185,7 +185,7 @@ class MappingResult:
 
     @property
     def u_healthy(self) -> np.ndarray:
-        """The correction on the healthy joints only, ``^S u^opt`` of Eq. 56."""
+        r"""The correction on the healthy joints only, :math:`{}^S u^{\mathrm{opt}}` of Eq. 56."""
         return self.u[list(self.healthy)]
 
 
