@@ -27,17 +27,19 @@ from .fault import Fault, fault_sets, jump, lost_contribution, perturbation, red
 from .kinematics import DHArm
 from .limits import Limits
 from .measures import relative_manipulability, worst_case_dexterity
-from .qp import QPProblem, QPResult, Status, build, solve, solve_problem
+from .qp import BatchQPResult, MemberStatus, QPProblem, QPResult, Status, build, solve, solve_batch, solve_problem
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ZERO_JUMP_CONDITIONS",
+    "BatchQPResult",
     "BatchResult",
     "DHArm",
     "Fault",
     "Limits",
     "MappingResult",
+    "MemberStatus",
     "QPProblem",
     "QPResult",
     "Status",
@@ -58,6 +60,7 @@ __all__ = [
     "restart",
     "single_fault_matrices",
     "solve",
+    "solve_batch",
     "solve_pinv",
     "solve_problem",
     "solvers",

@@ -1,0 +1,363 @@
+"""The limit-aware QP for a stack of faults in one call: :func:`solve_batch` (docs/qp.md, "Many problems at once").
+
+Member ``i`` is the problem ``ftqp.solve(J[i], qd[i], locked_i, limits_i)``
+builds: stage 1 ``min ||J_H u - b||`` over the box ``lb <= u <= ub``, then
+stage 2 the least ``||u||`` among its minimisers. The steps:
+
+1. validate every input before any work (typed errors of :mod:`ftqp.errors`);
+2. the bounds of every member from its :class:`~ftqp.Limits`, vectorised; a
+   member whose limits cannot all hold gets the status ``INFEASIBLE`` and
+   its error, the others go on;
+3. normalise each member by powers of two (:mod:`ftqp.qp.scaling`) and map
+   all of them in closed form (:func:`ftqp.closed_form_batch`); a member
+   whose closed form lies within its bounds is answered (the fast path of
+   :func:`ftqp.solve`);
+4. the others run ftqp's active-set method together
+   (:mod:`ftqp.qp.batch_activeset`), each answer certified by ftqp's
+   certificate (:mod:`ftqp.qp.batch_certificate`);
+5. a member that is not certified within ``max_steps`` steps, or whose
+   certificate needs the scalar code's linear program, is handed to
+   :func:`ftqp.solve` (``fell_back``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from ..batch import closed_form_batch
+from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
+from ..limits import Limits
+from . import activeset, batch_activeset
+from .batch_certificate import Members
+from .result import Status
+
+
+class MemberStatus(str, Enum):
+    """What :func:`solve_batch` says of one member's answer (a ``str``: ``res.status == "optimal"`` works).
+
+    ``OPTIMAL`` and ``UNCERTIFIED`` mean what :class:`ftqp.Status` means;
+    ``INFEASIBLE``: the member's limits cannot all hold (its ``u`` is NaN;
+    :attr:`BatchQPResult.infeasible` holds the error naming the joints).
+    """
+
+    OPTIMAL = "optimal"
+    UNCERTIFIED = "uncertified"
+    INFEASIBLE = "infeasible"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass
+class BatchQPResult:
+    """The limit-aware mappings of a stack of faults (:func:`solve_batch`); member ``i`` along the first axis.
+
+    Attributes
+    ----------
+    u : numpy.ndarray, shape (B, n)
+        Corrections of the healthy joints' velocities (rad/s), 0 on locked joints, NaN for infeasible members.
+    qd_after : numpy.ndarray, shape (B, n)
+        Joint velocities after each fault (rad/s): ``qd + u`` on healthy joints, 0 on locked ones.
+    jump : numpy.ndarray, shape (B, m)
+        End-effector velocity jumps ``J_H u_H - b`` (Eq. 23).
+    jump_norm : numpy.ndarray, shape (B,)
+    lost_contribution : numpy.ndarray, shape (B, m)
+        ``b = J_L qd_L``, what the locked joints no longer produce.
+    status : numpy.ndarray of MemberStatus, shape (B,)
+    active : numpy.ndarray of int8, shape (B, n)
+        -1 / +1 where a joint sits on its lower / upper bound, 0 elsewhere (and on locked joints).
+    fast_path : numpy.ndarray of bool, shape (B,)
+        Members whose closed form (Eq. 56) lies within the bounds: answered without an active-set step.
+    fell_back : numpy.ndarray of bool, shape (B,)
+        Members answered by :func:`ftqp.solve` instead of the batch.
+    iterations : numpy.ndarray of int, shape (B,)
+        Active-set steps in the batch (0 on the fast path).
+    infeasible : dict of int to ftqp.errors.InfeasibleBoundsError
+        Per infeasible member, the error that :func:`ftqp.solve` would raise (joints named in it).
+    conflicts : dict of int to tuple of ftqp.limits.BoundConflict
+        Per member whose limits conflicted and were settled by priority (:meth:`ftqp.Limits.resolve`).
+    """
+
+    u: np.ndarray
+    qd_after: np.ndarray
+    jump: np.ndarray
+    jump_norm: np.ndarray
+    lost_contribution: np.ndarray
+    status: np.ndarray
+    active: np.ndarray
+    fast_path: np.ndarray
+    fell_back: np.ndarray
+    iterations: np.ndarray
+    infeasible: dict = field(default_factory=dict)
+    conflicts: dict = field(default_factory=dict)
+
+    @property
+    def certified(self) -> np.ndarray:
+        """Members whose answer is certified optimal, shape (B,)."""
+        return self.status == MemberStatus.OPTIMAL
+
+    @property
+    def fallback_members(self) -> np.ndarray:
+        """Indices of the members answered by :func:`ftqp.solve`."""
+        return np.flatnonzero(self.fell_back)
+
+    def __len__(self) -> int:
+        return self.u.shape[0]
+
+
+# Validation ---------------------------------------------------------------------------------------------
+
+
+def _members(mask: np.ndarray, limit: int = 10) -> str:
+    rows = np.flatnonzero(mask)
+    more = f" and {rows.size - limit} more" if rows.size > limit else ""
+    return f"{rows[:limit].tolist()}{more}"
+
+
+def _float_stack(value, name: str, ndim: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind == "c":
+            raise ShapeError(f"{name} must be real, got complex values")
+        arr = arr.astype(float, copy=False)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ShapeError):
+            raise
+        raise ShapeError(f"{name} must be a numeric array of one shape (members of mixed shapes cannot stack)") \
+            from None
+    if arr.ndim != ndim:
+        raise ShapeError(f"{name} must be {ndim}-D, got shape {arr.shape}")
+    bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1) if arr.size else np.zeros(0, dtype=bool)
+    if bad.any():
+        raise NonFiniteError(f"{name} contains NaN or inf in members {_members(bad)} (0-based)")
+    return arr
+
+
+def _check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    J = _float_stack(J, "J", 3)
+    qd = _float_stack(qd, "qd", 2)
+    mask = np.asarray(locked)
+    if mask.dtype != bool:
+        raise ShapeError(f"locked must be a boolean mask of shape (B, n), got dtype {mask.dtype}")
+    B, m, n = J.shape
+    if qd.shape != (B, n) or mask.shape != (B, n):
+        raise ShapeError(f"shapes disagree: J {J.shape}, qd {qd.shape}, locked {mask.shape}; "
+                         "expected (B, m, n), (B, n), (B, n)")
+    if m == 0 or n == 0:
+        raise ShapeError(f"J must have at least one row and one column, got shape {J.shape}")
+    all_locked = mask.all(axis=1)
+    if all_locked.any():
+        raise AllJointsLockedError(f"members {_members(all_locked)} lock every joint: no healthy joint is left")
+    return J, qd, mask
+
+
+def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
+    """``None``, one shared :class:`Limits` (sized to ``n``) or one entry per member, checked."""
+    if limits is None:
+        return None
+    if isinstance(limits, Limits):
+        return limits.for_joints(n)
+    if not isinstance(limits, Sequence) or isinstance(limits, str):
+        raise LimitsError(f"limits must be an ftqp.Limits, None or a sequence of them, got {type(limits).__name__}")
+    if len(limits) != B:
+        raise ShapeError(f"limits has {len(limits)} entries for {B} members")
+    out = []
+    for i, lim in enumerate(limits):
+        if lim is not None and not isinstance(lim, Limits):
+            raise LimitsError(f"limits[{i}] must be an ftqp.Limits or None, got {type(lim).__name__}")
+        out.append(None if lim is None else lim.for_joints(n))
+    return out
+
+
+# Bounds -------------------------------------------------------------------------------------------------
+
+
+def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
+    """``lb, ub`` (B, n) on ``u`` (0 on locked joints), infeasible members' errors and settled conflicts.
+
+    As :meth:`ftqp.Limits.resolve`, vectorised: ``max(after_min - qd, -dqd_max) <= u <= min(after_max - qd,
+    dqd_max)``; only members where that interval is empty go through ``resolve`` (priorities, errors).
+    """
+    B, n = qd.shape
+    if limits is None:
+        lb, ub = np.full((B, n), -np.inf), np.full((B, n), np.inf)
+    else:
+        shared = isinstance(limits, Limits)
+        entries = [limits] if shared else limits
+
+        def stack(name: str, default: float) -> np.ndarray:
+            rows = [np.full(n, default) if lim is None else getattr(lim, name) for lim in entries]
+            return rows[0] if shared else np.array(rows)
+
+        lo, hi, dq = stack("after_min", -np.inf), stack("after_max", np.inf), stack("dqd_max", np.inf)
+        lb = np.maximum(lo - qd, -dq)
+        ub = np.minimum(hi - qd, dq)
+    lb[mask] = 0.0
+    ub[mask] = 0.0
+    infeasible, conflicts = {}, {}
+    for i in np.flatnonzero((lb > ub).any(axis=1)).tolist():
+        lim = limits if isinstance(limits, Limits) else limits[i]
+        healthy = np.flatnonzero(~mask[i])
+        try:
+            lb_i, ub_i, found = lim.resolve(qd[i], healthy.tolist())
+        except InfeasibleBoundsError as exc:
+            infeasible[i] = exc
+            lb[i], ub[i] = 0.0, 0.0
+            continue
+        lb[i, healthy], ub[i, healthy] = lb_i, ub_i
+        if found:
+            conflicts[i] = found
+    return lb, ub, infeasible, conflicts
+
+
+# Normalisation ------------------------------------------------------------------------------------------
+
+
+def _power_of_two(x: np.ndarray) -> np.ndarray:
+    """:func:`ftqp.qp.scaling._power_of_two` per entry."""
+    return np.ldexp(0.5, np.clip(np.frexp(x)[1], -1000, 1000))
+
+
+def _norms(A: np.ndarray) -> np.ndarray:
+    """Frobenius norm of each member (first axis) without overflow or underflow."""
+    flat = A.reshape(A.shape[0], -1)
+    big = np.abs(flat).max(axis=1)
+    safe = np.where(big > 0, big, 1.0)
+    return np.sqrt(np.einsum("ck,ck->c", flat / safe[:, None], flat / safe[:, None])) * big
+
+
+def _scalings(Jz, b, lb, ub, healthy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`ftqp.qp.scaling.Scaling.of` per member: ``s_J, s_u, ||J_H||_F, ||b||``."""
+    nJ, nb = _norms(Jz), _norms(b)
+    s_J = np.where(nJ > 0, _power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
+    v = nb / s_J
+    idle = ~(v > 0)
+    if idle.any():
+        push = np.maximum(np.where(healthy, np.maximum(lb, 0.0), 0.0), np.where(healthy, np.maximum(-ub, 0.0), 0.0))
+        push = np.where(np.isfinite(push), push, 0.0).max(axis=1)
+        v = np.where(idle, push, v)
+    usable = (v > 0) & np.isfinite(v)
+    s_u = np.where(usable, _power_of_two(np.where(usable, v, 1.0)), 1.0)
+    return s_J, s_u, nJ, nb
+
+
+# The call -----------------------------------------------------------------------------------------------
+
+
+def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fallback: bool = True,
+                solver: str = "daqp") -> BatchQPResult:
+    """The lexicographic limit-aware QP of ``B`` faults at once (docs/qp.md, "Many problems at once").
+
+    Parameters
+    ----------
+    J : array_like, shape (B, m, n)
+        Jacobians at the fault instants.
+    qd : array_like, shape (B, n)
+        Joint velocities just before each fault (rad/s).
+    locked : array_like of bool, shape (B, n)
+        True on each member's locked joints; every member keeps a healthy joint.
+    limits : ftqp.Limits, or a sequence of B ftqp.Limits or None, optional
+        One set of limits for every member, or one per member (None: unbounded).
+    max_steps : int, optional
+        Active-set steps allowed in the batch before a member falls back
+        (default ``ftqp.qp.activeset.max_steps(n)``).
+    fallback : bool
+        Hand the members that the batch does not certify to :func:`ftqp.solve`
+        (default). ``False`` leaves them ``UNCERTIFIED`` with the batch's last
+        iterate (to measure the batch alone).
+    solver : str
+        The backend of the fallback's :func:`ftqp.solve`.
+
+    Returns
+    -------
+    BatchQPResult
+        Member ``i`` as ``ftqp.solve(J[i], qd[i], flatnonzero(locked[i]), limits_i)`` gives it.
+
+    Raises
+    ------
+    ftqp.errors.ShapeError, ftqp.errors.NonFiniteError, ftqp.errors.AllJointsLockedError
+        Inputs of the wrong shape or mixed shapes, NaN or inf (the members are named), a member with no
+        healthy joint; before any work.
+    ftqp.errors.LimitsError
+        Limits that are not ``ftqp.Limits``, or sized for another number of joints.
+    """
+    J, qd, mask = _check_inputs(J, qd, locked)
+    B, _, n = J.shape
+    steps = activeset.max_steps(n) if max_steps is None else int(max_steps)
+    if steps < 0:
+        raise ShapeError(f"max_steps must be at least 0, got {max_steps}")
+    limits = _limits_list(limits, B, n)
+    lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
+    healthy = ~mask
+    Jz = J * healthy[:, None, :]
+    b = np.einsum("cmn,cn->cm", J, np.where(mask, qd, 0.0))
+    s_J, s_u, nJ, nb = _scalings(Jz, b, lb, ub, healthy)
+    Jn = Jz / s_J[:, None, None]
+    cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
+    u_n, b_n = cf.u, cf.lost_contribution
+    lb_n, ub_n = lb / s_u[:, None], ub / s_u[:, None]
+
+    u = np.zeros((B, n))
+    act = np.zeros((B, n), dtype=np.int8)
+    iterations = np.zeros(B, dtype=int)
+    status = np.empty(B, dtype=object)
+    status.fill(MemberStatus.OPTIMAL)  # np.full would store the enum's str value
+    fell_back = np.zeros(B, dtype=bool)
+    bad = np.zeros(B, dtype=bool)
+    bad[list(infeasible)] = True
+    inside = ((u_n >= lb_n) & (u_n <= ub_n)).all(axis=1) & ~bad
+    u[inside] = u_n[inside] * s_u[inside, None]
+    rest = np.flatnonzero(~inside & ~bad)
+    if rest.size:
+        mem = Members.of(Jn[rest], b_n[rest], lb_n[rest], ub_n[rest], healthy[rest], nJ[rest] / s_J[rest],
+                         nb[rest] / (s_J[rest] * s_u[rest]))
+        x0 = np.minimum(np.maximum(u_n[rest], mem.lb), mem.ub)
+        act0 = (u_n[rest] > mem.ub).astype(np.int8) - (u_n[rest] < mem.lb)
+        found = batch_activeset.solve(mem, x0, act0, steps)
+        u[rest] = found.u * s_u[rest, None]
+        act[rest] = found.active
+        iterations[rest] = found.steps
+        unsettled = rest[found.outcome != batch_activeset.CERTIFIED]
+        status[unsettled] = MemberStatus.UNCERTIFIED
+        if fallback:
+            for i in unsettled.tolist():
+                lim = limits if limits is None or isinstance(limits, Limits) else limits[i]
+                res = _solve_one(J[i], qd[i], np.flatnonzero(mask[i]), lim, solver)
+                u[i], act[i] = res.u, _active_codes(res.active)
+                status[i] = MemberStatus.OPTIMAL if res.status is Status.OPTIMAL else MemberStatus.UNCERTIFIED
+                fell_back[i] = True
+    if inside.any():
+        act[inside] = _active_within(u[inside], lb[inside], ub[inside], healthy[inside])
+    u[mask] = 0.0
+    u[bad] = np.nan
+    status[bad] = MemberStatus.INFEASIBLE
+    jump = np.einsum("cmn,cn->cm", Jz, u) - b
+    qd_after = np.where(mask, 0.0, qd + u)
+    return BatchQPResult(u=u, qd_after=qd_after, jump=jump, jump_norm=np.sqrt(np.einsum("cm,cm->c", jump, jump)),
+                         lost_contribution=b, status=status, active=act, fast_path=inside, fell_back=fell_back,
+                         iterations=iterations, infeasible=infeasible, conflicts=conflicts)
+
+
+def _solve_one(J, qd, locked, limits, solver):
+    from .solve import solve
+
+    return solve(J, qd, locked.tolist(), limits, solver=solver)
+
+
+def _active_codes(active: list) -> np.ndarray:
+    return np.array([-1 if a == "lower" else 1 if a == "upper" else 0 for a in active], dtype=np.int8)
+
+
+def _active_within(u, lb, ub, healthy, rtol: float = 1e-9) -> np.ndarray:
+    """:meth:`ftqp.QPProblem.active` per member: which bound each healthy joint sits on."""
+    tol_lo = rtol * (1.0 + np.minimum(np.abs(lb), 1e300))
+    tol_hi = rtol * (1.0 + np.minimum(np.abs(ub), 1e300))
+    act = (u >= ub - tol_hi).astype(np.int8) - (u <= lb + tol_lo)
+    return np.where(healthy, act, 0).astype(np.int8)
+
+
+__all__ = ["BatchQPResult", "MemberStatus", "solve_batch"]
