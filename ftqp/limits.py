@@ -170,7 +170,9 @@ class Limits:
     Every kind but ``dqd_max`` bounds ``qd_after`` independently of the
     velocity before the fault; they are intersected once, at construction
     (:attr:`after_min`, :attr:`after_max`), so that :meth:`bounds` costs a few
-    vector operations when no limits conflict.
+    vector operations when no limits conflict. :attr:`bound_data` stacks them with
+    :attr:`dqd_max`, shape (3, n), so that :func:`ftqp.solve_batch` gathers the
+    limits of many members in one copy.
     """
 
     def __init__(self, qd_min=None, qd_max=None, dqd_max=None, q=None, q_min=None, q_max=None,
@@ -215,6 +217,7 @@ class Limits:
             if getattr(self, name) is not None:
                 _readonly(getattr(self, name))
         self.after_min, self.after_max = _readonly(lo), _readonly(hi)
+        self.bound_data = _readonly(np.stack([lo, hi, self.dqd_max]))
 
     @staticmethod
     def _check_dt(dt) -> float | None:

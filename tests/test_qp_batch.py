@@ -254,3 +254,15 @@ def test_bad_input_raises_typed_errors_before_any_work(monkeypatch):
         ftqp.solve_batch(J, qd, all_locked, limits)
     with pytest.raises(ShapeError, match="max_steps"):
         ftqp.solve_batch(J, qd, mask, limits, max_steps=-1)
+
+
+def test_the_benchmark_measures_what_it_says(tmp_path):
+    from benchmarks import qp_batch
+
+    out = qp_batch.panda("full", 300, 20, 1)
+    assert out["certified_share"] == 1.0 and out["agree_share"] == 1.0 and 0.15 < out["active_share"] < 0.45
+    free = qp_batch.no_limit("xyz", 300, 1)
+    assert free["fast_path_share"] == 1.0 and free["max_u_diff_vs_closed_form"] < 1e-12
+    growth = qp_batch.snakes((10, 20), 200, 20, 1)
+    assert all(r["certified_share"] == 1.0 for r in growth["rows"])
+    assert qp_batch.plot(growth, tmp_path / "snakes.png").stat().st_size > 10_000

@@ -8,8 +8,8 @@ certificate (:func:`~ftqp.qp.batch_certificate.check`) and release the joint
 whose multiplier is most wrong, or stop: certified. Members that stop drop
 out of the stack, so a step costs in proportion to the members still running.
 
-Normalised units (:mod:`ftqp.qp.scaling`) and the array conventions of
-:mod:`ftqp.qp.batch_certificate`.
+Normalised units (:mod:`ftqp.qp.scaling`) and the layout of
+:mod:`ftqp.qp.batch_certificate` (members along the last axis).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .activeset import FEAS_RTOL
-from .batch_certificate import FaceStack, Members, check
+from .batch_certificate import FaceStack, Members, check, mat_vec
 
 CERTIFIED, UNDECIDED, EXHAUSTED = 0, 1, 2
 """Outcomes of a member: certified, needs the scalar certificate's linear program, out of steps."""
@@ -27,13 +27,13 @@ CERTIFIED, UNDECIDED, EXHAUSTED = 0, 1, 2
 
 @dataclass
 class Outcome:
-    """What :func:`solve` found for each member (arrays of shape (C,) or (C, n)).
+    """What :func:`solve` found for each member (arrays of shape (C,) or (n, C)).
 
     Attributes
     ----------
-    u : numpy.ndarray, shape (C, n)
+    u : numpy.ndarray, shape (n, C)
         The certified optimum (normalised units), or the last iterate of a member not certified.
-    active : numpy.ndarray of int8, shape (C, n)
+    active : numpy.ndarray of int8, shape (n, C)
     outcome : numpy.ndarray of int
         :data:`CERTIFIED`, :data:`UNDECIDED` or :data:`EXHAUSTED`.
     steps : numpy.ndarray of int
@@ -52,26 +52,25 @@ class Outcome:
 def _face_optimum(mem: Members, face: FaceStack, act: np.ndarray, free: np.ndarray) -> np.ndarray:
     """The optimum on each face: held joints at their bounds, free ones ``pinv(J_F) (b - J_A c_A)``."""
     c = np.where(act < 0, mem.lb, np.where(act > 0, mem.ub, 0.0))
-    r = mem.b - np.einsum("cmn,cn->cm", mem.J, c)
-    return np.where(free, face.solve(r), c)
+    return np.where(free, face.solve(mem.b - mat_vec(mem.J, c)), c)
 
 
 def _leaves_box(p: np.ndarray, mem: Members) -> np.ndarray:
     """Whether a joint of ``p`` is outside its bounds beyond ``FEAS_RTOL (1 + max|p|)``, per member."""
-    tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=1))
-    return ((mem.lb - p).max(axis=1) > tol) | ((p - mem.ub).max(axis=1) > tol)
+    tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=0))
+    return ((mem.lb - p).max(axis=0) > tol) | ((p - mem.ub).max(axis=0) > tol)
 
 
 def _target(x, p, face: FaceStack, mem: Members, free) -> np.ndarray:
     """:func:`ftqp.qp.activeset._target` per member: the jump's nearest minimiser while the jump can shrink, else
     the face's least-norm optimum ``p``."""
-    r = mem.b - np.einsum("cmn,cn->cm", mem.J, x)
+    r = mem.b - mat_vec(mem.J, x)
     near = x + np.where(free, face.solve(r), 0.0)
-    w_x = np.sqrt(np.einsum("cm,cm->c", r, r))
-    w = np.einsum("cmn,cn->cm", mem.J, near) - mem.b
-    w_near = np.sqrt(np.einsum("cm,cm->c", w, w))
-    use = w_near < w_x - FEAS_RTOL * (mem.b_norm + mem.scale * np.abs(x).max(axis=1))
-    return np.where(use[:, None], near, p)
+    w_x = np.sqrt(np.einsum("mc,mc->c", r, r))
+    w = mat_vec(mem.J, near) - mem.b
+    w_near = np.sqrt(np.einsum("mc,mc->c", w, w))
+    use = w_near < w_x - FEAS_RTOL * (mem.b_norm + mem.scale * np.abs(x).max(axis=0))
+    return np.where(use, near, p)
 
 
 def _step_into_box(x, p, mem: Members, act) -> tuple[np.ndarray, np.ndarray]:
@@ -80,37 +79,37 @@ def _step_into_box(x, p, mem: Members, act) -> tuple[np.ndarray, np.ndarray]:
     Returns the fraction of the step taken and the joint that blocked (-1 where ``p`` is inside the box: there
     ``x`` moves to ``p``).
     """
-    rows = np.arange(x.shape[0])
-    tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=1, keepdims=True))
+    cols = np.arange(x.shape[1])
+    tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=0))
     low = p < mem.lb - tol
     high = p > mem.ub + tol
     step = p - x
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(low, (mem.lb - x) / step, np.where(high, (mem.ub - x) / step, np.inf))
-    k = np.argmin(t, axis=1)
-    blocked = low[rows, k] | high[rows, k]
-    fraction = np.where(blocked, np.clip(t[rows, k], 0.0, 1.0), 1.0)
-    x += fraction[:, None] * step
-    b = rows[blocked]
+    k = np.argmin(t, axis=0)
+    blocked = low[k, cols] | high[k, cols]
+    fraction = np.where(blocked, np.clip(t[k, cols], 0.0, 1.0), 1.0)
+    x += fraction * step
+    c = cols[blocked]
     kb = k[blocked]
-    is_low = low[b, kb]
-    act[b, kb] = np.where(is_low, -1, 1)
-    x[b, kb] = np.where(is_low, mem.lb[b, kb], mem.ub[b, kb])
+    is_low = low[kb, c]
+    act[kb, c] = np.where(is_low, -1, 1)
+    x[kb, c] = np.where(is_low, mem.lb[kb, c], mem.ub[kb, c])
     np.minimum(np.maximum(x, mem.lb), mem.ub, out=x)
     return fraction, np.where(blocked, k, -1)
 
 
 def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Outcome:
-    """The certified optimum of each member, by active-set steps from the feasible ``x0`` holding ``act0``.
+    """The certified optimum of each member, by active-set steps from the feasible ``x0`` (n, C) holding ``act0``.
 
     As :func:`ftqp.qp.activeset.solve` with ``u0 = x0``, member by member; a
     member still running after ``max_steps`` steps is :data:`EXHAUSTED`.
     """
-    C, n = x0.shape
+    n, C = x0.shape
     out = Outcome(x0.copy(), act0.astype(np.int8), np.full(C, EXHAUSTED), np.zeros(C, dtype=int), np.zeros(C))
     idx = np.arange(C)
     x, act = x0.copy(), act0.astype(np.int8, copy=True)
-    frozen = np.zeros((C, n), dtype=bool)
+    frozen = np.zeros((n, C), dtype=bool)
     released = np.full(C, -1)
     for step in range(max_steps + 1):
         if idx.size == 0:
@@ -122,22 +121,22 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
         keep = np.ones(idx.size, dtype=bool)
         L = np.flatnonzero(leave)
         if L.size:
-            mem_L, x_L, act_L = mem.take(L), x[L], act[L]
-            target = _target(x_L, p[L], face.take(L), mem_L, free[L])
+            mem_L, x_L, act_L = mem.take(L), x[:, L], act[:, L]
+            target = _target(x_L, p[:, L], face.take(L), mem_L, free[:, L])
             fraction, blocked = _step_into_box(x_L, target, mem_L, act_L)
-            x[L], act[L] = x_L, act_L
+            x[:, L], act[:, L] = x_L, act_L
             stuck = (blocked >= 0) & (blocked == released[L]) & (fraction <= 0.0)
-            frozen[L[stuck], blocked[stuck]] = True
-            frozen[L[~stuck & (fraction > 0.0)]] = False
+            frozen[blocked[stuck], L[stuck]] = True
+            frozen[:, L[~stuck & (fraction > 0.0)]] = False
             released[L] = -1
         K = np.flatnonzero(~leave)
         if K.size:
-            x_K = np.minimum(np.maximum(p[K], mem.lb[K]), mem.ub[K])
-            x[K] = x_K
-            decision = check(mem.take(K), face.take(K), x_K, act[K], frozen[K])
+            x_K = np.minimum(np.maximum(p[:, K], mem.lb[:, K]), mem.ub[:, K])
+            x[:, K] = x_K
+            decision = check(mem.take(K), face.take(K), x_K, act[:, K], frozen[:, K])
             rel = decision.release >= 0
             R = K[rel]
-            act[R, decision.release[rel]] = 0
+            act[decision.release[rel], R] = 0
             released[R] = decision.release[rel]
             stop = decision.certified | decision.undecided
             S = K[stop]
@@ -145,9 +144,9 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
             out.steps[idx[S]] = step
             out.violation[idx[S]] = decision.violation[stop]
             keep[S] = False
-        out.u[idx], out.active[idx] = x, act
+        out.u[:, idx], out.active[:, idx] = x, act
         if not keep.all():
-            idx, x, act, frozen, released = idx[keep], x[keep], act[keep], frozen[keep], released[keep]
+            idx, x, act, frozen, released = idx[keep], x[:, keep], act[:, keep], frozen[:, keep], released[keep]
             mem = mem.take(keep)
     out.steps[idx] = max_steps
     return out

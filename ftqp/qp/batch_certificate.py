@@ -4,15 +4,18 @@ The scalar certificate, :func:`ftqp.qp.activeset._stage1` and ``_stage2``,
 decides for one problem whether a point on a face of the box is the
 lexicographic optimum, or which held joint to release. :func:`check` makes
 the same decision, with the same formulas and tolerances, for ``C``
-problems at once: every array carries the members along its first axis.
+problems at once.
 
-Conventions (normalised units, :mod:`ftqp.qp.scaling`): the problems share
-``m`` task rows and ``n`` joints; ``J`` is ``(C, m, n)`` with the locked
-joints' columns zeroed, ``healthy`` ``(C, n)`` marks the others, and
-``act`` ``(C, n)`` holds -1 / +1 on the joints held at their lower / upper
-bound, 0 elsewhere (locked joints included). Zeroing a column instead of
-deleting it changes nothing: ``pinv`` of a matrix with zero columns has zero
-rows there and ``pinv(J_F)`` elsewhere (:mod:`ftqp.batch`).
+Layout: a structure of arrays, the members along the *last* axis, so that
+every step is a few long vector operations (numpy's batched matrix routines
+pay a call's overhead per member, which on matrices this small costs more
+than the arithmetic). Normalised units (:mod:`ftqp.qp.scaling`); the
+problems share ``m`` task rows and ``n`` joints; ``J`` is ``(m, n, C)`` with
+the locked joints' columns zeroed, ``healthy`` ``(n, C)`` marks the others,
+and ``act`` ``(n, C)`` holds -1 / +1 on the joints held at their lower /
+upper bound, 0 elsewhere (locked joints included). Zeroing a column instead
+of deleting it changes nothing: ``pinv`` of a matrix with zero columns has
+zero rows there and ``pinv(J_F)`` elsewhere (:mod:`ftqp.batch`).
 
 One case stays with the scalar code: a weakly active joint whose stage-2
 multiplier has the wrong sign for the least-norm ``nu`` on a face that
@@ -22,7 +25,7 @@ leaves ``nu`` free, where the scalar certificate solves a linear program.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -37,13 +40,25 @@ def default_rtol(m: int, h: np.ndarray) -> np.ndarray:
     return np.maximum(m, h) * _EPS
 
 
+def mat_vec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A x`` per member: (p, q, C) and (q, C) -> (p, C)."""
+    return np.einsum("pqc,qc->pc", A, x)
+
+
+def mat_t_vec(A: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``A^T y`` per member: (p, q, C) and (p, C) -> (q, C)."""
+    return np.einsum("pqc,pc->qc", A, y)
+
+
 @dataclass
 class Members:
     """The normalised data of ``C`` problems and the per-member constants their checks share.
 
     As :class:`ftqp.qp.activeset._Problem`: ``scale = ||J_H||_F``, ``b_norm = ||b||``,
     ``rank_tol = default_rtol(m, h) scale`` and ``noise = 64 default_rtol(m, h)``,
-    each of shape (C,); ``pinned`` (C, n) marks healthy joints whose interval is a point.
+    each of shape (C,); ``pinned`` (n, C) marks healthy joints whose interval is a point, ``negligible``
+    (n, C) healthy joints whose column is below the rank tolerance (the Panda's last joint on a position
+    task, ~1e-17): the SVD of every face that holds them would drop them, so the faces leave them out.
     """
 
     J: np.ndarray
@@ -60,97 +75,192 @@ class Members:
 
     @classmethod
     def of(cls, J, b, lb, ub, healthy, scale, b_norm) -> Members:
-        h = np.count_nonzero(healthy, axis=1)
-        rtol = default_rtol(J.shape[1], h)
+        h = np.count_nonzero(healthy, axis=0)
+        rtol = default_rtol(J.shape[0], h)
         rank_tol = rtol * scale
-        negligible = healthy & (np.sqrt(np.einsum("cmn,cmn->cn", J, J)) <= rank_tol[:, None])
+        negligible = healthy & (np.sqrt(np.einsum("mnc,mnc->nc", J, J)) <= rank_tol)
         return cls(J, b, lb, ub, healthy, scale, b_norm, rank_tol, 64.0 * rtol, (lb == ub) & healthy, negligible)
 
-    def take(self, rows: np.ndarray) -> Members:
-        """The members ``rows`` (an index or boolean array)."""
-        return Members(*(getattr(self, f)[rows] for f in self.__dataclass_fields__))
+    def take(self, cols: np.ndarray) -> Members:
+        """The members ``cols`` (an index or boolean array over the last axis)."""
+        return Members(*(getattr(self, f.name)[..., cols] for f in fields(self)))
 
 
-def _cond_ok(tr: np.ndarray, det: np.ndarray, p: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """:func:`ftqp.qp.linalg._well_conditioned` per member, from the trace and determinant of a p x p Gram matrix."""
-    ok = (det > 0.0) & (tr > 0.0)
+def _cond_ok(tr: np.ndarray, log_det: np.ndarray, p: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """:func:`ftqp.qp.linalg._well_conditioned` per member, from the trace and log-determinant of a p x p Gram
+    matrix (``cond(G) <= tr(G) (tr(G) / (p - 1))^(p - 1) / det(G)``)."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         q = np.maximum(p - 1, 1)
-        log_bound = np.log(tr) + (p - 1) * np.log(tr / q) - np.log(np.where(ok, det, 1.0))
+        log_bound = np.log(tr) + (p - 1) * np.log(tr / q) - log_det
         lower = np.where(p == 1, tr, tr / (p * np.exp(np.minimum(log_bound, 700.0))))
-    return ok & (lower * GRAM_COND_LIMIT > np.maximum(tr, scale * scale))
+    return (tr > 0.0) & (lower * GRAM_COND_LIMIT > np.maximum(tr, scale * scale))
+
+
+def _gram(A: np.ndarray, rows: bool) -> np.ndarray:
+    """``A A^T`` (``rows``) or ``A^T A`` per member of ``A`` (p, q, C), one vector operation per entry."""
+    M = A if rows else A.transpose(1, 0, 2)
+    p = M.shape[0]
+    G = np.empty((p, p, M.shape[2]))
+    for i in range(p):
+        G[i, : i + 1] = np.einsum("kc,jkc->jc", M[i], M[: i + 1])
+        G[: i, i] = G[i, : i]
+    return G
+
+
+def _cholesky(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cholesky factors ``L`` (p, p, C) of ``C`` symmetric matrices, which are positive definite, and ``log det``."""
+    p, _, C = G.shape
+    L = np.zeros_like(G)
+    ok = np.ones(C, dtype=bool)
+    log_det = np.zeros(C)
+    for j in range(p):
+        s = G[j, j] - np.einsum("kc,kc->c", L[j, :j], L[j, :j])
+        ok &= s > 0.0
+        d = np.sqrt(np.where(s > 0.0, s, 1.0))
+        L[j, j] = d
+        log_det += 2.0 * np.log(d)
+        if j + 1 < p:
+            L[j + 1:, j] = (G[j + 1:, j] - np.einsum("ikc,kc->ic", L[j + 1:, :j], L[j, :j])) / d
+    return L, ok, log_det
+
+
+def _inverse(L: np.ndarray) -> np.ndarray:
+    """``G^{-1} = L^{-T} L^{-1}`` (p, p, C) from the factors of :func:`_cholesky`."""
+    p = L.shape[0]
+    Linv = np.zeros_like(L)
+    for i in range(p):
+        Linv[i, i] = 1.0 / L[i, i]
+        if i:
+            Linv[i, :i] = -np.einsum("kc,kjc->jc", L[i, :i], Linv[:i, :i]) * Linv[i, i]
+    return np.einsum("kic,kjc->ijc", Linv, Linv)
 
 
 class FaceStack:
-    """``pinv(J_F)`` of ``C`` faces, as explicit ``(C, n, m)`` matrices, zero on the rows of non-free joints.
+    """``pinv(J_F)`` of ``C`` faces, stored transposed as ``(m, n, C)``, zero on the columns of non-free joints.
 
     As :class:`ftqp.qp.linalg.Face`: a face of ``k >= m`` free columns whose
     Gram matrix ``J_F J_F^T`` passes the conditioning test takes the right
     inverse ``J_F^T G^{-1}``; a face of ``k < m`` columns, ``G^{-1} J_F^T``
-    with ``G = J_F^T J_F`` (on the zero-padded columns, the identity keeps
-    the ``n x n`` matrix invertible); the others the SVD, with ranks decided
-    relative to ``max(sigma_max, scale)``. Solves are refined once.
+    with ``G = J_F^T J_F`` on the free columns gathered; the others the SVD,
+    with ranks decided relative to ``max(sigma_max, scale)``. Solves are
+    refined once.
     """
 
     def __init__(self, J: np.ndarray, free: np.ndarray, scale: np.ndarray):
-        C, m, n = J.shape
-        self.Jz = Jz = J * free[:, None, :]
-        k = np.count_nonzero(free, axis=1)
-        self.pinv = pinv = np.zeros((C, n, m))
+        m, n, C = J.shape
+        self.Jz = J * free
+        k = np.count_nonzero(free, axis=0)
+        self.pinv_t = np.zeros((m, n, C))
         self.rank = np.zeros(C, dtype=int)
         done = k == 0
         fat = np.flatnonzero((k >= m) & ~done)
         if fat.size:
-            G = Jz[fat] @ Jz[fat].transpose(0, 2, 1)
-            ok = _cond_ok(np.trace(G, axis1=1, axis2=2), np.linalg.det(G), np.full(fat.size, m), scale[fat])
-            good = fat[ok]
-            if good.size:
-                pinv[good] = Jz[good].transpose(0, 2, 1) @ np.linalg.inv(G[ok])
-                self.rank[good] = m
-                done[good] = True
+            self._fat(fat, m, scale[fat], done)
         skinny = np.flatnonzero((k < m) & ~done)
         if skinny.size:
-            Js = Jz[skinny]
-            M = Js.transpose(0, 2, 1) @ Js
-            pad = ~free[skinny]
-            M[:, np.arange(n), np.arange(n)] += pad
-            tr = np.trace(M, axis1=1, axis2=2) - np.count_nonzero(pad, axis=1)
-            ok = _cond_ok(tr, np.linalg.det(M), k[skinny], scale[skinny])
-            good = skinny[ok]
-            if good.size:
-                pinv[good] = np.linalg.inv(M[ok]) @ Js[ok].transpose(0, 2, 1)
-                self.rank[good] = k[good]
-                done[good] = True
+            self._skinny(skinny, k[skinny], free[:, skinny], scale[skinny], done)
         rest = np.flatnonzero(~done)
         if rest.size:
-            self._svd(rest, m, k[rest], scale[rest], free[rest])
+            self._svd(rest, m, k[rest], scale[rest], free[:, rest])
         self.full_row_rank = self.rank == m
 
+    def _gram_route(self, cols, G, p, scale, done) -> np.ndarray | None:
+        """Members ``cols`` whose Gram matrix ``G`` (p x p) is well conditioned: ``(their mask, G^{-1})``."""
+        L, ok, log_det = _cholesky(G)
+        ok &= _cond_ok(np.einsum("iic->c", G), log_det, p, scale)
+        if not ok.any():
+            return ok, None
+        done[cols[ok]] = True
+        return ok, _inverse(L[:, :, ok])
+
+    def _fat(self, cols, m, scale, done) -> None:
+        """Right inverses ``J_F^T G^{-1}``, ``G = J_F J_F^T``: ``pinv^T = G^{-1} J_F``."""
+        Jz = self.Jz[:, :, cols]
+        ok, Ginv = self._gram_route(cols, _gram(Jz, rows=True), np.full(cols.size, m), scale, done)
+        if Ginv is not None:
+            self.pinv_t[:, :, cols[ok]] = np.einsum("ijc,jnc->inc", Ginv, Jz[:, :, ok])
+            self.rank[cols[ok]] = m
+
+    def _skinny(self, cols, k, free, scale, done) -> None:
+        """Left inverses ``G^{-1} J_F^T``, ``G = J_F^T J_F`` (k x k, k < m), on the free columns gathered."""
+        order = np.argsort(~free, axis=0, kind="stable")
+        for size in np.unique(k).tolist():
+            group = np.flatnonzero(k == size)
+            idx = order[:size, group]
+            Jc = np.take_along_axis(self.Jz[:, :, cols[group]], idx[None], axis=1)  # (m, size, g)
+            ok, Ginv = self._gram_route(cols[group], _gram(Jc, rows=False), np.full(group.size, size),
+                                        scale[group], done)
+            if Ginv is None:
+                continue
+            good = cols[group[ok]]
+            compact = np.einsum("mkc,kjc->mjc", Jc[:, :, ok], Ginv)  # pinv^T = J_F G^{-1}
+            full = np.zeros((Jc.shape[0], self.Jz.shape[1], good.size))
+            np.put_along_axis(full, idx[None, :, ok], compact, axis=1)
+            self.pinv_t[:, :, good] = full
+            self.rank[good] = size
+
     def _svd(self, rest: np.ndarray, m: int, k: np.ndarray, scale: np.ndarray, free: np.ndarray) -> None:
-        U, s, Vt = np.linalg.svd(self.Jz[rest], full_matrices=False)
+        U, s, Vt = np.linalg.svd(self.Jz[:, :, rest].transpose(2, 0, 1), full_matrices=False)
         tol = default_rtol(m, k) * np.maximum(s[:, 0], scale)
         keep = s > tol[:, None]
         inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-        pinv = (Vt.transpose(0, 2, 1) * inv_s[:, None, :]) @ U.transpose(0, 2, 1)
-        self.pinv[rest] = pinv * free[:, :, None]
+        pinv_t = (U * inv_s[:, None, :]) @ Vt  # (c, m, n)
+        self.pinv_t[:, :, rest] = pinv_t.transpose(1, 2, 0) * free
         self.rank[rest] = np.count_nonzero(keep, axis=1)
 
     def solve(self, r: np.ndarray) -> np.ndarray:
-        """``pinv(J_F) r`` per member, refined once: ``r`` (C, m) -> (C, n), or (C, m, p) -> (C, n, p)."""
-        vec = r.ndim == 2
-        R = r[:, :, None] if vec else r
-        u = self.pinv @ R
-        u += self.pinv @ (R - self.Jz @ u)
-        return u[:, :, 0] if vec else u
+        """``pinv(J_F) r`` per member, refined once: (m, C) -> (n, C)."""
+        u = mat_t_vec(self.pinv_t, r)
+        u += mat_t_vec(self.pinv_t, r - mat_vec(self.Jz, u))
+        return u
 
     def dual(self, v: np.ndarray) -> np.ndarray:
-        """The least-norm ``nu`` with ``J_F^T nu = v``, ``pinv(J_F)^T v`` per member: (C, n) -> (C, m)."""
-        return np.einsum("cnm,cn->cm", self.pinv, v)
+        """The least-norm ``nu`` with ``J_F^T nu = v``, ``pinv(J_F)^T v`` per member: (n, C) -> (m, C)."""
+        return mat_vec(self.pinv_t, v)
 
-    def take(self, rows: np.ndarray) -> FaceStack:
+    def compensation_t(self, J: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``P^T v`` for ``P = pinv(J_F) J`` refined once (as :meth:`solve`), without forming ``P``: (n, C) -> (n, C).
+
+        ``P = pinv (2 J - J_F pinv J)``, so ``P^T v = 2 J^T y - J^T pinv^T J_F^T y`` with ``y = pinv^T v``.
+        """
+        y = self.dual(v)
+        z = mat_vec(self.pinv_t, mat_t_vec(self.Jz, y))
+        return 2.0 * mat_t_vec(J, y) - mat_t_vec(J, z)
+
+    def residual_norms(self, J: np.ndarray) -> np.ndarray:
+        """``d_i = ||j_i - J_F p_i||`` (n, C) with ``P = pinv(J_F) J`` refined once: what the free joints cannot
+        produce of each column (0 on full-row-rank faces).
+
+        ``J - J_F P = (I - Q)^2 J`` with ``Q = J_F pinv`` (m x m): the projection applied twice, as the
+        refinement of ``P`` does, so that ``d_i`` of a column in ``range(J_F)`` is rounding, not the error of
+        ``pinv``.
+        """
+        Q = np.einsum("mkc,jkc->mjc", self.Jz, self.pinv_t)
+        D = J - np.einsum("mjc,jnc->mnc", Q, J)
+        D -= np.einsum("mjc,jnc->mnc", Q, D)
+        d = np.sqrt(np.einsum("mnc,mnc->nc", D, D))
+        d[:, self.full_row_rank] = 0.0
+        return d
+
+    def compensation_norms(self, J: np.ndarray) -> np.ndarray:
+        """``sqrt(1 + ||p_i||^2)`` (n, C) for ``P = pinv(J_F) J`` refined once, ``P = pinv (2 I - J_F pinv) J``.
+
+        ``P`` is n x n per member: formed a block of members at a time, to bound the memory on long arms.
+        """
+        _, n, C = J.shape
+        T = 2.0 * J - np.einsum("mjc,jnc->mnc", np.einsum("mkc,jkc->mjc", self.Jz, self.pinv_t), J)
+        out = np.empty((n, C))
+        block = max(1, 4_000_000 // (n * n))
+        for start in range(0, C, block):
+            cols = slice(start, start + block)
+            P = np.einsum("mjc,mnc->jnc", self.pinv_t[:, :, cols], T[:, :, cols])
+            out[:, cols] = np.sqrt(1.0 + np.einsum("jnc,jnc->nc", P, P))
+        return out
+
+    def take(self, cols: np.ndarray) -> FaceStack:
         out = object.__new__(FaceStack)
-        out.Jz, out.pinv, out.rank, out.full_row_rank = (self.Jz[rows], self.pinv[rows], self.rank[rows],
-                                                          self.full_row_rank[rows])
+        out.Jz, out.pinv_t = self.Jz[..., cols], self.pinv_t[..., cols]
+        out.rank, out.full_row_rank = self.rank[cols], self.full_row_rank[cols]
         return out
 
 
@@ -176,86 +286,79 @@ class Decision:
     violation: np.ndarray
 
 
-def _compensation(face: FaceStack, mem: Members, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``P = pinv(J_F) J`` (C, n, n; column i is ``p_i``) and ``d_i = ||j_i - J_F p_i||`` (C, n)."""
-    P = face.solve(mem.J)
-    D = mem.J - face.Jz @ P
-    d = np.sqrt(np.einsum("cmn,cmn->cn", D, D))
-    d[face.full_row_rank] = 0.0
-    return P, d
-
-
 def _argmax_release(wrong: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    worst = wrong.max(axis=1)
-    release = np.where(worst > tol, np.argmax(wrong, axis=1), -1)
-    return release, worst / tol
+    worst = wrong.max(axis=0)
+    return np.where(worst > tol, np.argmax(wrong, axis=0), -1), worst / tol
 
 
 def _stage1(mem: Members, face: FaceStack, x, act, w, held, frozen):
-    """:func:`ftqp.qp.activeset._stage1` per member: ``(release, strong, P, d, violation)``.
+    """:func:`ftqp.qp.activeset._stage1` per member: ``(release, strong, d, violation)``.
 
-    ``P`` and ``d`` are computed for every member here (the scalar code computes them only past its two
-    shortcuts; the decisions are the same).
+    ``d`` is computed for every member here (the scalar code computes it only past its two shortcuts; the
+    decisions are the same).
     """
     free = mem.healthy & ~held
-    g = np.einsum("cmn,cm->cn", mem.J, w)
-    u_max = np.abs(x).max(axis=1)
+    g = mat_t_vec(mem.J, w)
+    u_max = np.abs(x).max(axis=0)
     tol1 = np.maximum(DUAL_RTOL * mem.b_norm + mem.noise * mem.scale * u_max, 1e-300)
-    w_norm = np.sqrt(np.einsum("cm,cm->c", w, w))
-    quiet = (w_norm <= tol1) | ~held.any(axis=1)
-    signed = np.where(held, act * g, -np.inf).max(axis=1)
+    w_norm = np.sqrt(np.einsum("mc,mc->c", w, w))
+    quiet = (w_norm <= tol1) | ~held.any(axis=0)
+    signed = np.where(held, act * g, -np.inf).max(axis=0)
     all_strong = ~quiet & (signed < -np.maximum(tol1 * mem.scale, mem.rank_tol * w_norm) * 4.0)
-    P, d = _compensation(face, mem, free)
-    reduced = g - np.einsum("cjn,cj->cn", P, np.where(free, g, 0.0))
-    independent = held & (d > mem.rank_tol[:, None])
+    d = face.residual_norms(mem.J)
+    # g_i - p_i^T g_F removes the rounding of w along range(J_F), which d_i would otherwise amplify.
+    reduced = g - face.compensation_t(mem.J, np.where(free, g, 0.0))
+    independent = held & (d > mem.rank_tol)
     with np.errstate(divide="ignore", invalid="ignore"):
         mu = np.where(independent, reduced / np.where(independent, d, 1.0), 0.0)
     wrong = np.maximum(act * mu, 0.0)
     wrong[~held | frozen | mem.pinned] = 0.0
     release, violation = _argmax_release(wrong, tol1)
-    strong = independent & (act * mu < -tol1[:, None])
+    strong = independent & (act * mu < -tol1)
     decided = quiet | all_strong
     release[decided] = -1
     violation[decided] = 0.0
-    strong[quiet] = False
-    strong[all_strong] = held[all_strong]
-    return release, strong, P, d, violation
+    strong[:, quiet] = False
+    strong[:, all_strong] = held[:, all_strong]
+    return release, strong, d, violation
 
 
-def _stage2(mem: Members, face: FaceStack, x, act, held, strong, P, d, frozen):
+def _stage2(mem: Members, face: FaceStack, x, act, held, strong, d, frozen):
     """:func:`ftqp.qp.activeset._stage2` per member: ``(release, undecided, violation)``."""
     free = mem.healthy & ~held
     u_F = np.where(free, x, 0.0)
     nu = -face.dual(u_F)
     strong = strong | frozen | mem.pinned
     weak = held & ~strong
-    z = -(x + np.einsum("cmn,cm->cn", mem.J, nu))
-    tol2 = DUAL_RTOL * (1.0 + np.abs(x).max(axis=1))
+    z = -(x + mat_t_vec(mem.J, nu))
+    tol2 = DUAL_RTOL * (1.0 + np.abs(x).max(axis=0))
     wrong = np.where(weak, np.maximum(-act * z, 0.0), 0.0)
-    again = wrong.max(axis=1) > tol2
-    undecided = np.zeros(x.shape[0], dtype=bool)
-    if again.any():
+    again = np.flatnonzero(wrong.max(axis=0) > tol2)
+    undecided = np.zeros(x.shape[1], dtype=bool)
+    if again.size:
         # Measured along the feasible direction (e_i - p_i), in the stable form -(u_A - P^T u_F).
-        Pa, wa = P[again], weak[again]
-        z_a = -(x[again] - np.einsum("cjn,cj->cn", Pa, u_F[again]))
-        norm = np.sqrt(1.0 + np.einsum("cjn,cjn->cn", Pa, Pa))
-        wrong[again] = np.where(wa, np.maximum(-act[again] * z_a, 0.0) / norm, 0.0)
-        lp = (wrong[again].max(axis=1) > tol2[again]) & np.any(wa & (d[again] > mem.rank_tol[again, None]), axis=1)
+        sub = face.take(again)
+        J_a = mem.J[:, :, again]
+        z_a = -(x[:, again] - sub.compensation_t(J_a, u_F[:, again]))
+        norm = sub.compensation_norms(J_a)
+        w_a = weak[:, again]
+        wrong[:, again] = np.where(w_a, np.maximum(-act[:, again] * z_a, 0.0) / norm, 0.0)
+        lp = (wrong[:, again].max(axis=0) > tol2[again]) & np.any(w_a & (d[:, again] > mem.rank_tol[again]), axis=0)
         undecided[again] = lp
     release, violation = _argmax_release(wrong, tol2)
     return release, undecided, violation
 
 
 def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen: np.ndarray) -> Decision:
-    """The certificate of ``x`` on the faces of ``act`` (``x`` their optima, inside the box), per member.
+    """The certificate of ``x`` (n, C) on the faces of ``act`` (``x`` their optima, inside the box), per member.
 
-    ``frozen`` (C, n): joints whose multiplier is ignored (released and stopped at once by their bound;
+    ``frozen`` (n, C): joints whose multiplier is ignored (released and stopped at once by their bound;
     :func:`ftqp.qp.activeset.solve`).
     """
     held = act != 0
-    w = np.einsum("cmn,cn->cm", mem.J, x) - mem.b
-    release1, strong, P, d, violation1 = _stage1(mem, face, x, act, w, held, frozen)
-    release2, undecided, violation2 = _stage2(mem, face, x, act, held, strong, P, d, frozen)
+    w = mat_vec(mem.J, x) - mem.b
+    release1, strong, d, violation1 = _stage1(mem, face, x, act, w, held, frozen)
+    release2, undecided, violation2 = _stage2(mem, face, x, act, held, strong, d, frozen)
     first = release1 >= 0
     release = np.where(first, release1, release2)
     undecided &= ~first
@@ -263,4 +366,4 @@ def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen:
     return Decision(release, certified, undecided, np.where(first, violation1, np.maximum(violation1, violation2)))
 
 
-__all__ = ["Decision", "FaceStack", "Members", "check"]
+__all__ = ["Decision", "FaceStack", "Members", "check", "mat_t_vec", "mat_vec"]

@@ -165,11 +165,14 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
         raise LimitsError(f"limits must be an ftqp.Limits, None or a sequence of them, got {type(limits).__name__}")
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
-    out = []
-    for i, lim in enumerate(limits):
-        if lim is not None and not isinstance(lim, Limits):
+    out = list(limits)
+    for i, lim in enumerate(out):
+        if lim is None:
+            continue
+        if not isinstance(lim, Limits):
             raise LimitsError(f"limits[{i}] must be an ftqp.Limits or None, got {type(lim).__name__}")
-        out.append(None if lim is None else lim.for_joints(n))
+        if lim.n != n:
+            out[i] = lim.for_joints(n)
     return out
 
 
@@ -186,14 +189,12 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
     if limits is None:
         lb, ub = np.full((B, n), -np.inf), np.full((B, n), np.inf)
     else:
-        shared = isinstance(limits, Limits)
-        entries = [limits] if shared else limits
-
-        def stack(name: str, default: float) -> np.ndarray:
-            rows = [np.full(n, default) if lim is None else getattr(lim, name) for lim in entries]
-            return rows[0] if shared else np.array(rows)
-
-        lo, hi, dq = stack("after_min", -np.inf), stack("after_max", np.inf), stack("dqd_max", np.inf)
+        if isinstance(limits, Limits):
+            lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
+        else:
+            unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
+            data = np.array([unbounded if lim is None else lim.bound_data for lim in limits])
+            lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
         lb = np.maximum(lo - qd, -dq)
         ub = np.minimum(hi - qd, dq)
     lb[mask] = 0.0
@@ -225,9 +226,16 @@ def _power_of_two(x: np.ndarray) -> np.ndarray:
 def _norms(A: np.ndarray) -> np.ndarray:
     """Frobenius norm of each member (first axis) without overflow or underflow."""
     flat = A.reshape(A.shape[0], -1)
-    big = np.abs(flat).max(axis=1)
-    safe = np.where(big > 0, big, 1.0)
-    return np.sqrt(np.einsum("ck,ck->c", flat / safe[:, None], flat / safe[:, None])) * big
+    sq = np.einsum("ck,ck->c", flat, flat)
+    norms = np.sqrt(sq)
+    # Squares beyond the floating-point range: scaled by the largest entry first.
+    odd = np.flatnonzero(~((sq > 1e-290) & (sq < 1e290)))
+    if odd.size:
+        part = flat[odd]
+        big = np.abs(part).max(axis=1)
+        safe = np.where(big > 0, big, 1.0)[:, None]
+        norms[odd] = np.sqrt(np.einsum("ck,ck->c", part / safe, part / safe)) * big
+    return norms
 
 
 def _scalings(Jz, b, lb, ub, healthy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -313,13 +321,15 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     u[inside] = u_n[inside] * s_u[inside, None]
     rest = np.flatnonzero(~inside & ~bad)
     if rest.size:
-        mem = Members.of(Jn[rest], b_n[rest], lb_n[rest], ub_n[rest], healthy[rest], nJ[rest] / s_J[rest],
-                         nb[rest] / (s_J[rest] * s_u[rest]))
-        x0 = np.minimum(np.maximum(u_n[rest], mem.lb), mem.ub)
-        act0 = (u_n[rest] > mem.ub).astype(np.int8) - (u_n[rest] < mem.lb)
+        # The active-set method works on a structure of arrays: members along the last axis.
+        mem = Members.of(np.ascontiguousarray(Jn[rest].transpose(1, 2, 0)), b_n[rest].T, lb_n[rest].T, ub_n[rest].T,
+                         healthy[rest].T, nJ[rest] / s_J[rest], nb[rest] / (s_J[rest] * s_u[rest]))
+        u_start = u_n[rest].T
+        x0 = np.minimum(np.maximum(u_start, mem.lb), mem.ub)
+        act0 = (u_start > mem.ub).astype(np.int8) - (u_start < mem.lb)
         found = batch_activeset.solve(mem, x0, act0, steps)
-        u[rest] = found.u * s_u[rest, None]
-        act[rest] = found.active
+        u[rest] = (found.u * s_u[rest]).T
+        act[rest] = found.active.T
         iterations[rest] = found.steps
         unsettled = rest[found.outcome != batch_activeset.CERTIFIED]
         status[unsettled] = MemberStatus.UNCERTIFIED
