@@ -223,24 +223,18 @@ def _power_of_two(x: np.ndarray) -> np.ndarray:
     return np.ldexp(0.5, np.clip(np.frexp(x)[1], -1000, 1000))
 
 
-def _norms(A: np.ndarray) -> np.ndarray:
-    """Frobenius norm of each member (first axis) without overflow or underflow."""
-    flat = A.reshape(A.shape[0], -1)
-    sq = np.einsum("ck,ck->c", flat, flat)
-    norms = np.sqrt(sq)
-    # Squares beyond the floating-point range: scaled by the largest entry first.
-    odd = np.flatnonzero(~((sq > 1e-290) & (sq < 1e290)))
-    if odd.size:
-        part = flat[odd]
-        big = np.abs(part).max(axis=1)
-        safe = np.where(big > 0, big, 1.0)[:, None]
-        norms[odd] = np.sqrt(np.einsum("ck,ck->c", part / safe, part / safe)) * big
-    return norms
-
-
-def _scalings(Jz, b, lb, ub, healthy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`ftqp.qp.scaling.Scaling.of` per member: ``s_J, s_u, ||J_H||_F, ||b||``."""
-    nJ, nb = _norms(Jz), _norms(b)
+    nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
+    nb = np.sqrt(np.einsum("cm,cm->c", b, b))
+    # Squares beyond the floating-point range: those members again, scaled by their largest entry first.
+    for norms, A in ((nJ, J * healthy[:, None, :]), (nb, b)):
+        odd = np.flatnonzero(~((norms > 1e-145) & (norms < 1e145)))
+        if odd.size:
+            part = A[odd].reshape(odd.size, -1)
+            big = np.abs(part).max(axis=1)
+            part = part / np.where(big > 0, big, 1.0)[:, None]
+            norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
     s_J = np.where(nJ > 0, _power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
     v = nb / s_J
     idle = ~(v > 0)
@@ -301,55 +295,56 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     limits = _limits_list(limits, B, n)
     lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
     healthy = ~mask
-    Jz = J * healthy[:, None, :]
     b = np.einsum("cmn,cn->cm", J, np.where(mask, qd, 0.0))
-    s_J, s_u, nJ, nb = _scalings(Jz, b, lb, ub, healthy)
-    Jn = Jz / s_J[:, None, None]
+    s_J, s_u, nJ, nb = _scalings(J, healthy, b, lb, ub)
+    # The closed form of every member, in normalised units; scaling back by powers of two is exact.
     cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
-    u_n, b_n = cf.u, cf.lost_contribution
-    lb_n, ub_n = lb / s_u[:, None], ub / s_u[:, None]
-
-    u = np.zeros((B, n))
-    act = np.zeros((B, n), dtype=np.int8)
-    iterations = np.zeros(B, dtype=int)
-    status = np.empty(B, dtype=object)
-    status.fill(MemberStatus.OPTIMAL)  # np.full would store the enum's str value
-    fell_back = np.zeros(B, dtype=bool)
+    u = cf.u * s_u[:, None]
+    jump = cf.jump * (s_J * s_u)[:, None]
     bad = np.zeros(B, dtype=bool)
     bad[list(infeasible)] = True
-    inside = ((u_n >= lb_n) & (u_n <= ub_n)).all(axis=1) & ~bad
-    u[inside] = u_n[inside] * s_u[inside, None]
+    inside = ~bad if limits is None else ((u >= lb) & (u <= ub)).all(axis=1) & ~bad
+    act = np.zeros((B, n), dtype=np.int8) if limits is None else _active_within(u, lb, ub, healthy)
+    iterations = np.zeros(B, dtype=int)
+    certified = np.ones(B, dtype=bool)
+    fell_back = np.zeros(B, dtype=bool)
     rest = np.flatnonzero(~inside & ~bad)
     if rest.size:
-        # The active-set method works on a structure of arrays: members along the last axis.
-        mem = Members.of(np.ascontiguousarray(Jn[rest].transpose(1, 2, 0)), b_n[rest].T, lb_n[rest].T, ub_n[rest].T,
-                         healthy[rest].T, nJ[rest] / s_J[rest], nb[rest] / (s_J[rest] * s_u[rest]))
-        u_start = u_n[rest].T
-        x0 = np.minimum(np.maximum(u_start, mem.lb), mem.ub)
-        act0 = (u_start > mem.ub).astype(np.int8) - (u_start < mem.lb)
-        found = batch_activeset.solve(mem, x0, act0, steps)
-        u[rest] = (found.u * s_u[rest]).T
-        act[rest] = found.active.T
-        iterations[rest] = found.steps
-        unsettled = rest[found.outcome != batch_activeset.CERTIFIED]
-        status[unsettled] = MemberStatus.UNCERTIFIED
+        scale = (s_J[rest], s_u[rest], nJ[rest], nb[rest])
+        found = _active_set(J[rest], healthy[rest], cf.u[rest], cf.lost_contribution[rest], lb[rest], ub[rest],
+                            scale, steps)
+        u[rest], act[rest], iterations[rest] = (found.u * s_u[rest]).T, found.active.T, found.steps
+        certified[rest] = found.outcome == batch_activeset.CERTIFIED
+        jump[rest] = np.einsum("cmn,cn->cm", J[rest], u[rest]) - b[rest]  # u is 0 on the locked joints
         if fallback:
-            for i in unsettled.tolist():
+            for i in rest[~certified[rest]].tolist():
                 lim = limits if limits is None or isinstance(limits, Limits) else limits[i]
                 res = _solve_one(J[i], qd[i], np.flatnonzero(mask[i]), lim, solver)
-                u[i], act[i] = res.u, _active_codes(res.active)
-                status[i] = MemberStatus.OPTIMAL if res.status is Status.OPTIMAL else MemberStatus.UNCERTIFIED
+                u[i], act[i], jump[i] = res.u, _active_codes(res.active), res.jump
+                certified[i] = res.status is Status.OPTIMAL
                 fell_back[i] = True
-    if inside.any():
-        act[inside] = _active_within(u[inside], lb[inside], ub[inside], healthy[inside])
-    u[mask] = 0.0
-    u[bad] = np.nan
+    status = np.empty(B, dtype=object)
+    status.fill(MemberStatus.OPTIMAL)  # np.full would store the enum's str value
+    status[~certified] = MemberStatus.UNCERTIFIED
     status[bad] = MemberStatus.INFEASIBLE
-    jump = np.einsum("cmn,cn->cm", Jz, u) - b
-    qd_after = np.where(mask, 0.0, qd + u)
-    return BatchQPResult(u=u, qd_after=qd_after, jump=jump, jump_norm=np.sqrt(np.einsum("cm,cm->c", jump, jump)),
-                         lost_contribution=b, status=status, active=act, fast_path=inside, fell_back=fell_back,
-                         iterations=iterations, infeasible=infeasible, conflicts=conflicts)
+    u[bad], jump[bad], act[bad] = np.nan, np.nan, 0
+    return BatchQPResult(u=u, qd_after=np.where(mask, 0.0, qd + u), jump=jump,
+                         jump_norm=np.sqrt(np.einsum("cm,cm->c", jump, jump)), lost_contribution=b, status=status,
+                         active=act, fast_path=inside, fell_back=fell_back, iterations=iterations,
+                         infeasible=infeasible, conflicts=conflicts)
+
+
+def _active_set(J, healthy, u_cf, b_n, lb, ub, scale, steps) -> batch_activeset.Outcome:
+    """ftqp's active-set method on the members given, normalised, from their closed form ``u_cf`` (normalised),
+    clipped into the box with the joints it clips held (as :func:`ftqp.qp.activeset.cold_start`)."""
+    s_J, s_u, nJ, nb = scale
+    # A structure of arrays: members along the last axis.
+    Jn = np.ascontiguousarray((J * healthy[:, None, :]).transpose(1, 2, 0)) / s_J
+    mem = Members.of(Jn, b_n.T, lb.T / s_u, ub.T / s_u, healthy.T, nJ / s_J, nb / (s_J * s_u))
+    u0 = u_cf.T
+    x0 = np.minimum(np.maximum(u0, mem.lb), mem.ub)
+    act0 = (u0 > mem.ub).astype(np.int8) - (u0 < mem.lb)
+    return batch_activeset.solve(mem, x0, act0, steps)
 
 
 def _solve_one(J, qd, locked, limits, solver):
