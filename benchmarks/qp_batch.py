@@ -19,7 +19,7 @@ Three measurements, each in one run, so that their ratios hold on a loaded machi
 Timings are medians of calls taken in turns (A, B, A, B, ...). Targets (issue 14): at least 200,000 certified
 answers/s and 20x the loop; within 3x of ``closed_form_batch`` with no limit active.
 
-Run: ``python -m benchmarks.qp_batch`` (about 3 minutes; ``--quick`` in under one) writes
+Run: ``python -m benchmarks.qp_batch`` (about 2 minutes on a quiet machine; ``--quick`` in under one) writes
 ``benchmarks/results/qp_batch.json`` and ``benchmarks/results/qp_batch_snakes.png``.
 """
 
@@ -91,7 +91,7 @@ def agreement(res, singles, J, mask) -> dict:
     for i, one in enumerate(singles):
         b_norm = float(np.linalg.norm(res.lost_contribution[i]))
         rounding = 64 * np.finfo(float).eps * float(np.linalg.norm(J[i] * ~mask[i])) * float(np.abs(one.u).max())
-        jump.append(abs(res.jump_norm[i] - one.jump_norm) / (b_norm + rounding / JUMP_TOL))
+        jump.append(abs(res.jump_norm[i] - one.jump_norm) / max(b_norm + rounding / JUMP_TOL, 1e-300))
         du.append(float(np.abs(res.u[i] - one.u).max()) / max(float(np.abs(one.u).max()), 1e-300))
     jump, du = np.array(jump), np.array(du)
     return {"max_jump_diff_rel_b": float(jump.max()), "max_u_diff_rel": float(du.max()),
@@ -137,12 +137,16 @@ def no_limit(rows: str, B: int, repeats: int) -> dict:
 
 
 def snakes(ns, batch_members: int, loop_members: int, repeats: int) -> dict:
-    """Measurement 3: seconds per solve against the number of joints, and the fitted exponents."""
+    """Measurement 3: seconds per solve against the number of joints, and the fitted exponents.
+
+    ``batch_members`` per stack (the batch's fixed cost per step is shared by its members), the first
+    ``loop_members`` of them through ``ftqp.solve`` (its time varies much from member to member).
+    """
     rows = []
     for n in ns:
-        B = max(20, batch_members // n)
+        B = batch_members
         J, qd, mask, limits = stack(snake(n), "xy", B, 1.0, seed=n)
-        k = min(B, max(5, loop_members // n))
+        k = min(B, loop_members)
         t = timed_in_turns({
             "batch": lambda: ftqp.solve_batch(J, qd, mask, limits),  # noqa: B023 (timed at once)
             "loop": lambda: _loop(J[:k], qd[:k], mask[:k], limits[:k]),  # noqa: B023
@@ -152,12 +156,15 @@ def snakes(ns, batch_members: int, loop_members: int, repeats: int) -> dict:
                      "certified_share": float(res.certified.mean()), "fell_back": int(res.fell_back.sum()),
                      "mean_steps": float(res.iterations.mean()),
                      "mean_active": float(np.abs(res.active).sum(axis=1).mean())})
-    n = np.array([r["n"] for r in rows], dtype=float)
-    fits = {}
-    for key in ("batch_s", "solve_s", "mean_steps"):
-        y = np.array([r[key] for r in rows])
-        fits[key] = float(np.polyfit(np.log(n), np.log(y), 1)[0])
-    return {"rows": rows, "exponents": fits}
+    return {"rows": rows, "exponents": exponents(rows), "exponents_from_100": exponents(rows, 100)}
+
+
+def exponents(rows: list, n_min: int = 0) -> dict:
+    """Slopes ``k`` of ``log(value) = k log(n) + c``, least squares over the rows with ``n >= n_min``."""
+    kept = [r for r in rows if r["n"] >= n_min]
+    n = np.log([r["n"] for r in kept])
+    return {key: float(np.polyfit(n, np.log([r[key] for r in kept]), 1)[0]) for key in ("batch_s", "solve_s",
+                                                                                          "mean_steps")}
 
 
 def plot(growth: dict, path: Path) -> Path:
@@ -172,7 +179,7 @@ def plot(growth: dict, path: Path) -> Path:
         ax.loglog(n, y * 1e6, style, label=f"{label} (slope {growth['exponents'][key]:.2f})")
     ax.set_xlabel("joints n (planar snake, xy task, one locked joint)")
     ax.set_ylabel("time per solve (µs)")
-    ax.set_title("Cost growth of the limit-aware QP (dqd_max active on every problem)")
+    ax.set_title("Limit-aware QP: cost growth (dqd_max active on every problem)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -197,9 +204,9 @@ def markdown(out: dict) -> str:
     for r in out["snakes"]["rows"]:
         lines.append(f"| {r['n']} | {r['solve_s'] * 1e6:,.0f} | {r['batch_s'] * 1e6:,.1f} | {r['mean_steps']:.1f} | "
                      f"{r['mean_active']:.1f} |")
-    e = out["snakes"]["exponents"]
-    lines.append(f"\nFitted exponents (time ~ n^k): ftqp.solve {e['solve_s']:.2f}, solve_batch {e['batch_s']:.2f}; "
-                 f"active-set steps {e['mean_steps']:.2f}.")
+    for e, over in ((out["snakes"]["exponents"], "all n"), (out["snakes"]["exponents_from_100"], "n >= 100")):
+        lines.append(f"\nFitted exponents over {over} (time ~ n^k): ftqp.solve {e['solve_s']:.2f}, solve_batch "
+                     f"{e['batch_s']:.2f}; active-set steps {e['mean_steps']:.2f}.")
     return "\n".join(lines)
 
 
@@ -207,7 +214,7 @@ def run(quick: bool = False) -> dict:
     B, loop_n, repeats = (4000, 100, 3) if quick else (20000, 400, 5)
     out = {"panda": [panda(rows, B, loop_n, repeats) for rows in ("xyz", "full")],
            "no_limit": [no_limit(rows, B, repeats) for rows in ("xyz", "full")],
-           "snakes": snakes(SNAKES[:4] if quick else SNAKES, 4000 if quick else 20000, 200 if quick else 600,
+           "snakes": snakes(SNAKES[:4] if quick else SNAKES, 100 if quick else 300, 10 if quick else 30,
                             1 if quick else 3)}
     out["targets"] = {
         "rate": all(r["batch_per_s"] >= TARGET_RATE for r in out["panda"]),
