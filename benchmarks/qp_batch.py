@@ -14,7 +14,8 @@ Three measurements, each in one run, so that their ratios hold on a loaded machi
 3. Cost growth: planar snakes of 10..500 joints (xy task, one random locked
    joint, ``dqd_max`` of 0.7 ``max|u_cf|`` on every problem, so that every
    member needs the active-set method): seconds per solve for both, the
-   exponent of a power law fitted on a log-log scale, and a plot.
+   exponents of a power law fitted on a log-log scale (over all n and over
+   n >= 100), and a plot.
 
 Timings are medians of calls taken in turns (A, B, A, B, ...). Targets (issue 14): at least 200,000 certified
 answers/s and 20x the loop; within 3x of ``closed_form_batch`` with no limit active.
@@ -156,7 +157,9 @@ def snakes(ns, batch_members: int, loop_members: int, repeats: int) -> dict:
                      "certified_share": float(res.certified.mean()), "fell_back": int(res.fell_back.sum()),
                      "mean_steps": float(res.iterations.mean()),
                      "mean_active": float(np.abs(res.active).sum(axis=1).mean())})
-    return {"rows": rows, "exponents": exponents(rows), "exponents_from_100": exponents(rows, 100)}
+    long_chains = sum(r["n"] >= 100 for r in rows) >= 2
+    return {"rows": rows, "exponents": exponents(rows), "exponents_from_100": exponents(rows, 100) if long_chains
+            else None}
 
 
 def exponents(rows: list, n_min: int = 0) -> dict:
@@ -205,6 +208,8 @@ def markdown(out: dict) -> str:
         lines.append(f"| {r['n']} | {r['solve_s'] * 1e6:,.0f} | {r['batch_s'] * 1e6:,.1f} | {r['mean_steps']:.1f} | "
                      f"{r['mean_active']:.1f} |")
     for e, over in ((out["snakes"]["exponents"], "all n"), (out["snakes"]["exponents_from_100"], "n >= 100")):
+        if e is None:
+            continue
         lines.append(f"\nFitted exponents over {over} (time ~ n^k): ftqp.solve {e['solve_s']:.2f}, solve_batch "
                      f"{e['batch_s']:.2f}; active-set steps {e['mean_steps']:.2f}.")
     return "\n".join(lines)

@@ -99,6 +99,34 @@ def _step_into_box(x, p, mem: Members, act) -> tuple[np.ndarray, np.ndarray]:
     return fraction, np.where(blocked, k, -1)
 
 
+def hold_violators(mem: Members, x0: np.ndarray, act0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A start closer to the optimum: hold at once every free joint that the face's optimum puts outside the
+    box (the cold start's rule), and repeat on the new face until its optimum is inside the box.
+
+    Each round holds at least one more joint, so there are at most ``h`` of them. The method proper holds one
+    blocking joint per step; on long chains with many active bounds this start saves most of those steps. A
+    joint held here that the optimum does not hold is released by the certificate. Returns a feasible ``x``
+    on the held bounds, the active set, and the rounds each member took.
+    """
+    x, act = x0.copy(), act0.astype(np.int8, copy=True)
+    rounds = np.zeros(x.shape[1], dtype=int)
+    todo = np.arange(x.shape[1])
+    while todo.size:
+        sub = mem.take(todo)
+        a = act[:, todo]
+        free = sub.healthy & (a == 0)
+        p = _face_optimum(sub, FaceStack(sub.J, free & ~sub.negligible, sub.scale), a, free)
+        tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=0))
+        low, high = free & (p < sub.lb - tol), free & (p > sub.ub + tol)
+        a[low], a[high] = -1, 1
+        act[:, todo] = a
+        x[:, todo] = np.where(a < 0, sub.lb, np.where(a > 0, sub.ub, np.minimum(np.maximum(p, sub.lb), sub.ub)))
+        moved = (low | high).any(axis=0)
+        rounds[todo[moved]] += 1
+        todo = todo[moved]
+    return x, act, rounds
+
+
 def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Outcome:
     """The certified optimum of each member, by active-set steps from the feasible ``x0`` (n, C) holding ``act0``.
 

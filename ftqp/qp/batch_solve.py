@@ -13,7 +13,8 @@ stage 2 the least ``||u||`` among its minimisers. The steps:
    whose closed form lies within its bounds is answered (the fast path of
    :func:`ftqp.solve`);
 4. the others run ftqp's active-set method together
-   (:mod:`ftqp.qp.batch_activeset`), each answer certified by ftqp's
+   (:mod:`ftqp.qp.batch_activeset`), from the closed form clipped into the
+   box with the joints that leave it held, each answer certified by ftqp's
    certificate (:mod:`ftqp.qp.batch_certificate`);
 5. a member that is not certified within ``max_steps`` steps, or whose
    certificate needs the scalar code's linear program, is handed to
@@ -75,7 +76,8 @@ class BatchQPResult:
     fell_back : numpy.ndarray of bool, shape (B,)
         Members answered by :func:`ftqp.solve` instead of the batch.
     iterations : numpy.ndarray of int, shape (B,)
-        Active-set steps in the batch (0 on the fast path).
+        Face solves in the batch after the closed form: the rounds of the start and the active-set steps (0 on
+        the fast path).
     infeasible : dict of int to ftqp.errors.InfeasibleBoundsError
         Per infeasible member, the error that :func:`ftqp.solve` would raise (joints named in it).
     conflicts : dict of int to tuple of ftqp.limits.BoundConflict
@@ -265,8 +267,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     limits : ftqp.Limits, or a sequence of B ftqp.Limits or None, optional
         One set of limits for every member, or one per member (None: unbounded).
     max_steps : int, optional
-        Active-set steps allowed in the batch before a member falls back
-        (default ``ftqp.qp.activeset.max_steps(n)``).
+        Active-set steps allowed in the batch, after the start, before a member
+        falls back (default ``ftqp.qp.activeset.max_steps(n)``).
     fallback : bool
         Hand the members that the batch does not certify to :func:`ftqp.solve`
         (default). ``False`` leaves them ``UNCERTIFIED`` with the batch's last
@@ -336,7 +338,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
 
 def _active_set(J, healthy, u_cf, b_n, lb, ub, scale, steps) -> batch_activeset.Outcome:
     """ftqp's active-set method on the members given, normalised, from their closed form ``u_cf`` (normalised),
-    clipped into the box with the joints it clips held (as :func:`ftqp.qp.activeset.cold_start`)."""
+    clipped into the box with the joints it clips held (as :func:`ftqp.qp.activeset.cold_start`), then the
+    joints that each new face's optimum puts outside the box (:func:`~ftqp.qp.batch_activeset.hold_violators`)."""
     s_J, s_u, nJ, nb = scale
     # A structure of arrays: members along the last axis.
     Jn = np.ascontiguousarray((J * healthy[:, None, :]).transpose(1, 2, 0)) / s_J
@@ -344,7 +347,10 @@ def _active_set(J, healthy, u_cf, b_n, lb, ub, scale, steps) -> batch_activeset.
     u0 = u_cf.T
     x0 = np.minimum(np.maximum(u0, mem.lb), mem.ub)
     act0 = (u0 > mem.ub).astype(np.int8) - (u0 < mem.lb)
-    return batch_activeset.solve(mem, x0, act0, steps)
+    x0, act0, rounds = batch_activeset.hold_violators(mem, x0, act0)
+    found = batch_activeset.solve(mem, x0, act0, steps)
+    found.steps += rounds
+    return found
 
 
 def _solve_one(J, qd, locked, limits, solver):
