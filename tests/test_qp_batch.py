@@ -255,6 +255,12 @@ def test_bad_input_raises_typed_errors_before_any_work(monkeypatch):
         ftqp.solve_batch(J, qd, mask, limits, max_steps=-1)
 
 
+def test_an_empty_batch_gives_an_empty_result():
+    for limits in (None, [], ftqp.Limits(dqd_max=1.0)):
+        res = ftqp.solve_batch(np.zeros((0, 3, 7)), np.zeros((0, 7)), np.zeros((0, 7), dtype=bool), limits)
+        assert len(res) == 0 and res.u.shape == (0, 7) and res.jump.shape == (0, 3)
+
+
 def test_the_benchmark_measures_what_it_says(tmp_path):
     from benchmarks import qp_batch
 

@@ -195,7 +195,7 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
             lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
         else:
             unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
-            data = np.array([unbounded if lim is None else lim.bound_data for lim in limits])
+            data = np.array([unbounded if lim is None else lim.bound_data for lim in limits]).reshape(B, 3, n)
             lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
         lb = np.maximum(lo - qd, -dq)
         ub = np.minimum(hi - qd, dq)
