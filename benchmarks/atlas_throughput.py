@@ -13,6 +13,8 @@ disk. Measured:
   null-space kernel, the other measures, the write; the former LAPACK kernel and a
   Cholesky projector for comparison) and the scheduling overhead per chunk, which
   the scaling model of docs/atlas.md uses;
+- the machine's own 2-process scaling of the chunk computation (plain processes, no
+  Dask, no store) before and after, the ceiling the load leaves for the 2-worker ratio;
 - with ``--large N``: one atlas of N configurations on ``scheduler="local"`` with 2
   workers, its wall time (cluster start-up included) and the peak resident memory of
   the whole process tree (sampled every 0.2 s).
@@ -155,6 +157,44 @@ def chunk_costs(arm, chunk: int = DEFAULT_CHUNK, repeats: int = 5) -> dict:
         shutil.rmtree(root, ignore_errors=True)
 
 
+def _compute_worker(barrier, results, chunks: int) -> None:
+    """One process of :func:`machine_scaling`: compute ``chunks`` chunks after the others are ready."""
+    arm = models.panda()
+    task = Task(**TASK).checked(arm)
+    count = DEFAULT_CHUNK * (chunks + 1)
+    compute_chunk(arm, task, Sampler.UNIFORM, count, 0, DEFAULT_CHUNK, count, chunks)  # warm-up
+    barrier.wait()
+    t0 = time.perf_counter()
+    for i in range(chunks):
+        compute_chunk(arm, task, Sampler.UNIFORM, count, 0, DEFAULT_CHUNK, count, i)
+    results.put((t0, time.perf_counter()))
+
+
+def machine_scaling(repeats: int = 3, chunks: int = 8) -> dict:
+    """How much 2 plain processes computing chunks (no Dask, no store) gain over 1, right now.
+
+    The ceiling that the load leaves for any 2-worker speedup: on an idle 2-core machine
+    about 2x; when other users saturate the cores, about 1x.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    ratios = []
+    for _ in range(repeats):
+        rates = {}
+        for n in (1, 2):
+            barrier, results = ctx.Barrier(n), ctx.Queue()
+            procs = [ctx.Process(target=_compute_worker, args=(barrier, results, chunks)) for _ in range(n)]
+            for proc in procs:
+                proc.start()
+            spans = [results.get() for _ in procs]
+            for proc in procs:
+                proc.join()
+            rates[n] = n * chunks / (max(t1 for _, t1 in spans) - min(t0 for t0, _ in spans))
+        ratios.append(rates[2] / rates[1])
+    return {"ratios": ratios, "median": float(np.median(ratios))}
+
+
 def idle_worker_cpu(seconds: float = 5.0) -> float:
     """CPU seconds per second an idle ``LocalCluster`` worker uses (event loop, heartbeats, memory monitor)."""
     from distributed import Client, LocalCluster
@@ -181,6 +221,8 @@ def main(argv=None) -> int:
     result = {"configs": args.configs, "repeats": args.repeats, "chunk": args.chunk,
               "task": {k: list(v) if isinstance(v, tuple) else v for k, v in TASK.items()},
               "cpus": os.cpu_count(), "load_average_before": os.getloadavg()}
+    result["machine_scaling_before"] = machine_scaling()
+    print("2 plain processes / 1, before:", result["machine_scaling_before"], flush=True)
     result["per_chunk"] = chunk_costs(arm, args.chunk)
     print("per chunk:", {k: round(v, 4) for k, v in result["per_chunk"].items()}, flush=True)
     names = ("local_1_untuned", "local_1", "local_2", "threads_1", "threads_2")
@@ -241,6 +283,8 @@ def main(argv=None) -> int:
                   f"store {size / 2**30:.2f} GiB", flush=True)
         finally:
             shutil.rmtree(root, ignore_errors=True)
+    result["machine_scaling_after"] = machine_scaling()
+    print("2 plain processes / 1, after:", result["machine_scaling_after"], flush=True)
     result["idle_worker_cpu_per_s"] = idle_worker_cpu()
     result["load_average_after"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
