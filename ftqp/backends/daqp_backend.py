@@ -17,6 +17,9 @@ applies, before the failure is reported:
 
 The first attempt is DAQP with :data:`SETTINGS`, so the hot path is unchanged;
 ``extras["attempts"]`` lists the status of every attempt.
+
+:meth:`DAQPBackend.solve_lexicographic` solves both stages in one call of
+DAQP's hierarchical mode (``break_points``).
 """
 
 from __future__ import annotations
@@ -62,6 +65,7 @@ class DAQPBackend(Backend):
     def __init__(self, **overrides: Any):
         self.settings = {**SETTINGS, **overrides}
         self._sense: dict[tuple[int, int, int], np.ndarray] = {}
+        self._levels: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     @classmethod
     def available(cls) -> bool:
@@ -76,6 +80,62 @@ class DAQPBackend(Backend):
             return importlib.metadata.version("daqp")
         except importlib.metadata.PackageNotFoundError:
             return "unknown"
+
+    def solve_lexicographic(self, J_H, b, lb, ub, *, verbose: bool = False, time_limit: float | None = None):
+        """Both stages in one call of DAQP's hierarchical mode, in the variables ``x = (u, w)``.
+
+        Level 0 (hard): ``lb <= u <= ub`` and ``J_H u - w = b``; level 1
+        (soft): ``w = 0``; then DAQP's own objective ``min ||x||``. DAQP
+        normalises every row and weighs each soft row's residual by its norm;
+        the soft rows here are unit vectors, so level 1 minimises ``||w||^2``,
+        the jump itself (soft rows ``J_H u = b`` would minimise
+        ``sum_i (r_i / ||j_i||)^2`` instead: docs/qp.md, "DAQP's hierarchical
+        mode"). The soft weight ``rho_soft`` (1e-6, relative to normalised
+        rows; pass normalised data, :mod:`ftqp.qp.scaling`) leaves a bias that
+        polishing removes. Returns a ``qpsolvers.Solution`` with ``x = (u,
+        w)`` and no multipliers.
+        """
+        import daqp
+
+        m, h = J_H.shape
+        rows, bupper, blower, sense, levels = self._hierarchy(h, m)
+        rows = rows.copy()
+        rows[:m, :h] = J_H
+        bupper = bupper.copy()
+        blower = blower.copy()
+        np.minimum(ub, 1e30, out=bupper[:h])
+        np.maximum(lb, -1e30, out=blower[:h])
+        bupper[h + m : h + 2 * m] = b
+        blower[h + m : h + 2 * m] = b
+        settings = self.settings if time_limit is None else {**self.settings, "time_limit": float(time_limit)}
+        x, _fval, exitflag, info = daqp.solve(None, None, rows, bupper, blower, sense.copy(), levels, **settings)
+        found = exitflag > 0
+        return make_solution(None, np.asarray(x) if found else None, found,
+                             DAQP_EXIT_FLAGS.get(int(exitflag), f"exitflag {exitflag}"), int(info["iterations"]),
+                             raw=(exitflag, info))
+
+    def _hierarchy(self, h: int, m: int):
+        """The constant parts of :meth:`solve_lexicographic`'s problem for a shape, built once.
+
+        Rows ``[[0, -I], [0, I]]`` (``J_H`` goes in the zero block), bounds
+        with the ``w`` box and the soft rows' zeros, senses (equalities for
+        ``J_H u - w = b``) and break points ``[h + 2m, h + 3m]``.
+        """
+        cached = self._levels.get((h, m))
+        if cached is None:
+            rows = np.zeros((2 * m, h + m))
+            rows[:m, h:] = -np.eye(m)
+            rows[m:, h:] = np.eye(m)
+            bupper = np.zeros(h + 3 * m)
+            bupper[h : h + m] = 1e30
+            blower = -bupper
+            sense = np.zeros(h + 3 * m, dtype=c_int)
+            sense[h + m : h + 2 * m] = 5
+            levels = np.array([h + 2 * m, h + 3 * m], dtype=c_int)
+            cached = (rows, bupper, blower, sense, levels)
+            if len(self._levels) < 256:
+                self._levels[(h, m)] = cached
+        return cached
 
     def _sense_for(self, nb: int, ni: int, ne: int) -> np.ndarray:
         key = (nb, ni, ne)

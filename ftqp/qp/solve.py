@@ -34,6 +34,9 @@ _ACTIVE_NAMES = {-1: "lower", 0: None, 1: "upper"}
 SETTLED = "settled by the certificate of stage 1's point (no solver call)"
 """Stage 2's status when stage 1's certified point is already the lexicographic optimum."""
 
+HIERARCHICAL = "solved with stage 1 in one hierarchical call, then certified (no solver call of its own)"
+"""Stage 2's status when the backend solved both stages in one call (:meth:`DAQPBackend.solve_lexicographic`)."""
+
 FAR_BOUND = 1e9
 """Bounds beyond ``FAR_BOUND`` times the problem's velocity scale on the side away from 0 reach backends as infinite.
 
@@ -173,7 +176,8 @@ def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certifie
     )
 
 
-def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u_n) -> StageResult:
+def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u_n,
+                   settled: str = SETTLED) -> StageResult:
     """Stage 2 in physical units; ``out is None`` when the certificate settled it without a solver call."""
     s = run.scaling
     u = run.u(u_n if point is None else point.u)
@@ -182,7 +186,7 @@ def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u
         name="stage2",
         _problem=partial(run.prob.stage2, u),
         found=True,
-        status=status_of(out) if out is not None else SETTLED,
+        status=status_of(out) if out is not None else settled,
         iterations=iterations_of(out) if out is not None else 0,
         solve_time=elapsed,
         x_solver=run.u(out.x) if out is not None else None,
@@ -234,10 +238,37 @@ def _raw_verdict(run: _Run, u_n) -> Status:
     return Status.OPTIMAL if verdict.certified else Status.UNCERTIFIED
 
 
+def _hierarchical(run: _Run, attempts: list[Attempt]) -> QPResult | None:
+    """Both stages in one backend call, polished and certified; None when the call failed or did not certify."""
+    t = time.perf_counter()
+    out = run.backend.solve_lexicographic(run.J, run.b, run.lb, run.ub, verbose=run.verbose,
+                                          time_limit=run.time_limit)
+    elapsed = time.perf_counter() - t
+    if not out.found or out.x is None or not np.isfinite(out.x).all():
+        attempts.append(Attempt(run.backend.name, f"failed on both stages in one call: {status_of(out)}"))
+        return None
+    x = out.x[: run.J.shape[1]]
+    point = _polish(run, x, None)
+    if point is None:
+        attempts.append(Attempt(run.backend.name, "not certified (both stages in one call)"))
+        return None
+    attempts.append(Attempt(run.backend.name, "certified"))
+    stages = (_stage1_result(run, "stage1", out, elapsed, point, x),
+              _stage2_result(run, None, 0.0, point, x, HIERARCHICAL))
+    return _result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
+
+
 def _lexicographic(run: _Run) -> QPResult:
-    """Stage 1 on the backend; its answer polished and certified for both stages, or stage 2 on the backend too."""
+    """Stage 1 on the backend; its answer polished and certified for both stages, or stage 2 on the backend too.
+
+    A backend that solves both stages in one call (``solve_lexicographic``) is asked that first, when polishing.
+    """
     h = run.J.shape[1]
     attempts: list[Attempt] = []
+    if run.polish and getattr(run.backend, "solve_lexicographic", None) is not None:
+        result = _hierarchical(run, attempts)
+        if result is not None:
+            return result
     lb, ub = run.backend_bounds()
     init1 = None if run.u0 is None else np.concatenate([run.u0, run.J.dot(run.u0) - run.b])
     out1, el1 = run.call(stage1_problem(run.J, run.b, lb, ub), init1, "stage 1", attempts)
