@@ -4,11 +4,12 @@ On a face of the box (the joints of an active set held at their bounds), the
 lexicographic optimum is the minimum-norm least-squares solution of
 ``J_F u_F = r``, ``u_F = pinv(J_F) r``; the weighted optimum solves
 ``(J_F^T J_F + lam I) u_F = J_F^T r``. These systems have at most a dozen
-unknowns, where ``numpy.linalg``'s per-call overhead dominates, so the
-well-conditioned case goes through LAPACK's Cholesky routines directly on the
-smaller Gram matrix, with one step of iterative refinement; ill-conditioned or rank-deficient
-faces take the SVD route of
-:func:`ftqp.closed_form.solve_pinv`. Ranks are decided relative to the whole
+unknowns, where ``numpy.linalg``'s per-call overhead dominates, so a
+well-conditioned fat face (more free joints than task rows) and every face of
+the weighted QP go through LAPACK's Cholesky routines directly on the smaller
+Gram matrix, with one step of iterative refinement; ill-conditioned,
+rank-deficient, square and skinny faces take the SVD route of
+:func:`ftqp.closed_form.solve_pinv` (LAPACK's ``dgesdd``, called directly). Ranks are decided relative to the whole
 reduced Jacobian (``Face(scale=...)``: its Frobenius norm when polishing), so
 a column that is zero up to rounding stays zero on every face.
 """
@@ -81,19 +82,25 @@ class Face:
         if k == 0:
             self.rank = 0
             return
-        G = J_F.dot(J_F.T) if self.fat else J_F.T.dot(J_F)
-        if lam:
-            G[np.diag_indices_from(G)] += lam
-        L, info = dpotrf(G, lower=1, clean=1)
-        if info == 0 and (lam or _well_conditioned(G, L, scale)):
-            self.chol = L
-            self.rank = G.shape[0] if not lam else min(m, k)
-            return
+        # A square or skinny face of a lexicographic problem goes to the SVD at once: its Gram matrix J^T J
+        # squares the condition number, and at these sizes the SVD costs about what Cholesky and its check do.
+        if lam or (self.fat and k > m):
+            G = J_F.dot(J_F.T) if self.fat else J_F.T.dot(J_F)
+            if lam:
+                G[np.diag_indices_from(G)] += lam
+            L, info = dpotrf(G, lower=1, clean=1)
+            if info == 0 and (lam or _well_conditioned(G, L, scale)):
+                self.chol = L
+                self.rank = G.shape[0] if not lam else min(m, k)
+                return
         U, s, Vt = thin_svd(J_F)
-        tol = default_rtol(m, k) * max(float(s[0]) if s.size else 0.0, scale)
-        self.rank = int(np.count_nonzero(s > tol))
-        r = self.rank
-        self.U, self.s, self.Vt = U[:, :r], s[:r], Vt[:r]
+        tol = default_rtol(m, k) * max(float(s[0]), scale)
+        r = int(np.count_nonzero(s > tol))
+        self.rank = r
+        if r == s.shape[0]:
+            self.U, self.s, self.Vt = U, s, Vt
+        else:
+            self.U, self.s, self.Vt = U[:, :r], s[:r], Vt[:r]
 
     def _gram_solve(self, rhs: np.ndarray) -> np.ndarray:
         return dpotrs(self.chol, rhs, lower=1)[0]

@@ -82,14 +82,33 @@ class StageResult:
     status: str
     iterations: int | None
     solve_time: float
-    x_solver: np.ndarray | None = field(repr=False)
-    x: np.ndarray = field(repr=False)
-    y: np.ndarray | None = field(default=None, repr=False)
-    z_box: np.ndarray | None = field(default=None, repr=False)
+    _arrays: Any = field(repr=False)
     polished: bool = False
     steps: int = 0
     dual_violation: float = 0.0
     solver_called: bool = True
+
+    # The arrays are formed on first access (``_arrays`` is a callable until then): most callers read u alone.
+    def _values(self) -> tuple:
+        if callable(self._arrays):
+            self._arrays = self._arrays()
+        return self._arrays
+
+    @property
+    def x_solver(self) -> np.ndarray | None:
+        return self._values()[0]
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._values()[1]
+
+    @property
+    def y(self) -> np.ndarray | None:
+        return self._values()[2]
+
+    @property
+    def z_box(self) -> np.ndarray | None:
+        return self._values()[3]
 
     @property
     def problem(self):

@@ -141,8 +141,8 @@ def _result(run: _Run, u_H, act, status: Status, stages, attempts, answered_by: 
     )
 
 
-def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certified | None, u_n) -> StageResult:
-    """Stage 1 (or the weighted QP) in physical units: the backend's answer and ftqp's point."""
+def _stage1_arrays(run: _Run, out, point: activeset.Certified | None, u_n) -> tuple:
+    """``(x_solver, x, y, z_box)`` of stage 1 (or the weighted QP) in physical units."""
     h = run.J.shape[1]
     u = run.u(u_n if point is None else point.u)
     x = np.concatenate([u, run.prob.J_H.dot(u) - run.prob.b])
@@ -157,6 +157,11 @@ def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certifie
         else:
             with np.errstate(over="ignore", invalid="ignore"):  # beyond the float range (a Jacobian of 1e155)
                 z_box = point.z1 * factor
+    return x_solver, x, x[h:] if point is not None else None, z_box
+
+
+def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certified | None, u_n) -> StageResult:
+    """Stage 1 (or the weighted QP): the backend's answer and ftqp's point (arrays formed when first read)."""
     prob = run.prob
     return StageResult(
         name=name,
@@ -165,10 +170,7 @@ def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certifie
         status=status_of(out) if out is not None else "not called",
         iterations=iterations_of(out) if out is not None else None,
         solve_time=elapsed,
-        x_solver=x_solver,
-        x=x,
-        y=x[h:] if point is not None else None,
-        z_box=z_box,
+        _arrays=partial(_stage1_arrays, run, out, point, u_n),
         polished=point is not None,
         steps=0 if point is None else point.steps,
         dual_violation=0.0 if point is None else point.dual_violation,
@@ -176,24 +178,31 @@ def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certifie
     )
 
 
+def _stage2_arrays(run: _Run, out, point: activeset.Certified | None, u_n) -> tuple:
+    """``(x_solver, x, y, z_box)`` of stage 2 in physical units."""
+    s = run.scaling
+    certified = point is not None and point.nu is not None
+    return (
+        run.u(out.x) if out is not None else None,
+        run.u(u_n if point is None else point.u),
+        point.nu * (s.velocity / s.jacobian) if certified else None,
+        point.z2 * s.velocity if certified else None,
+    )
+
+
 def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u_n,
                    settled: str = SETTLED) -> StageResult:
-    """Stage 2 in physical units; ``out is None`` when the certificate settled it without a solver call."""
-    s = run.scaling
-    u = run.u(u_n if point is None else point.u)
-    certified = point is not None and point.nu is not None
+    """Stage 2; ``out is None`` when no solver call of its own was needed (arrays formed when first read)."""
+    arrays = partial(_stage2_arrays, run, out, point, u_n)
     return StageResult(
         name="stage2",
-        _problem=partial(run.prob.stage2, u),
+        _problem=lambda: run.prob.stage2(arrays()[1]),
         found=True,
         status=status_of(out) if out is not None else settled,
         iterations=iterations_of(out) if out is not None else 0,
         solve_time=elapsed,
-        x_solver=run.u(out.x) if out is not None else None,
-        x=u,
-        y=point.nu * (s.velocity / s.jacobian) if certified else None,
-        z_box=point.z2 * s.velocity if certified else None,
-        polished=certified,
+        _arrays=arrays,
+        polished=point is not None and point.nu is not None,
         steps=0 if point is None else point.steps,
         dual_violation=0.0 if point is None else point.dual_violation,
         solver_called=out is not None,
