@@ -51,7 +51,9 @@ The certificate (what "optimal" means):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -87,24 +89,43 @@ class Certified:
         -1 at a lower bound, +1 at an upper bound, 0 free.
     w : numpy.ndarray, shape (m,)
         ``J_H u - b``, the jump (Eq. 23).
-    z1 : numpy.ndarray, shape (h,)
-        Stage-1 (or weighted) bound multipliers ``-g`` (qpsolvers convention), 0 on free joints.
-    nu, z2 : numpy.ndarray or None
-        Stage-2 multipliers: of ``J_H u = J_H u1`` and of the bounds (lexicographic only).
     steps : int
         Active-set steps taken.
     dual_violation : float
         Largest normalised multiplier of the wrong sign divided by its tolerance (at most 1).
+    lexicographic : bool
+        Certified for both stages (False: the weighted QP).
+    z1 : numpy.ndarray, shape (h,)
+        Stage-1 (or weighted) bound multipliers ``-g`` (qpsolvers convention), 0 on free joints.
+    nu, z2 : numpy.ndarray or None
+        Stage-2 multipliers: of ``J_H u = J_H u1`` and of the bounds (lexicographic only).
     """
 
     u: np.ndarray
     active: np.ndarray
     w: np.ndarray
-    z1: np.ndarray
-    nu: np.ndarray | None
-    z2: np.ndarray | None
     steps: int
     dual_violation: float
+    lexicographic: bool
+    _multipliers: Any = field(repr=False)
+
+    # The multipliers that the certificate's decision did not need are formed when first read (result records).
+    def _values(self) -> tuple:
+        if callable(self._multipliers):
+            self._multipliers = self._multipliers()
+        return self._multipliers
+
+    @property
+    def z1(self) -> np.ndarray:
+        return self._values()[0]
+
+    @property
+    def nu(self) -> np.ndarray | None:
+        return self._values()[1]
+
+    @property
+    def z2(self) -> np.ndarray | None:
+        return self._values()[2]
 
 
 _amax = np.maximum.reduce
@@ -245,13 +266,11 @@ def _compensation(face: Face, J_A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _stage1(pr: _Problem, u, act, w, face, held, frozen):
     """Normalised stage-1 multipliers on the held joints.
 
-    Returns ``(release, z1, strong, P, d, violation)``: the joint to release
-    (or None), the bound multipliers, which held joints stage 1 holds (its
+    Returns ``(release, g, strong, P, d, violation)``: the joint to release
+    (or None), the gradient ``J^T w`` (None when the test did not need it), which held joints stage 1 holds (its
     multiplier of the right sign beyond the tolerance, on a direction the free
     joints lack), and ``P``, ``d`` when they were needed (else None).
     """
-    g = pr.J.T.dot(w)
-    z1 = np.where(held, -g, 0.0)
     # Relative to the jump's scale ||b||, plus the rounding of w = J u - b (a few eps of sum |J_ij u_j|): a
     # tolerance proportional to ||J|| max|u| would be loose where large opposing motions cancel.
     tol1 = max(DUAL_RTOL * pr.b_norm + pr.noise * pr.scale * float(_amax(np.abs(u))), 1e-300)
@@ -259,12 +278,13 @@ def _stage1(pr: _Problem, u, act, w, face, held, frozen):
     act_A = act[held]
     if w_norm <= tol1 or act_A.size == 0:
         # |mu_i| <= ||w||: no release can shrink the jump, and no joint is held by stage 1.
-        return None, z1, np.zeros(act_A.shape[0], dtype=bool), None, None, 0.0
+        return None, None, np.zeros(act_A.shape[0], dtype=bool), None, None, 0.0
+    g = pr.J.T.dot(w)
     signed = act_A * g[held]
     # Since d_i <= ||j_i|| <= ||J_H||_F and |g_i| <= d_i ||w||, a raw multiplier of the right sign and beyond
     # this bound has a normalised one of the right sign beyond tol1, on an independent direction.
     if float(_amax(signed)) < -max(tol1 * pr.scale, pr.rank_tol * w_norm) * 4.0:
-        return None, z1, np.ones(act_A.shape[0], dtype=bool), None, None, 0.0
+        return None, g, np.ones(act_A.shape[0], dtype=bool), None, None, 0.0
     free = ~held
     P, d = _compensation(face, pr.J[:, held])
     # g_i - p_i^T g_F removes the rounding of w along range(J_F), which d_i would otherwise amplify.
@@ -279,22 +299,25 @@ def _stage1(pr: _Problem, u, act, w, face, held, frozen):
     worst = float(wrong.max())
     release = int(np.flatnonzero(held)[int(np.argmax(wrong))]) if worst > tol1 else None
     strong = independent & (act_A * mu < -tol1)
-    return release, z1, strong, P, d, worst / tol1
+    return release, g, strong, P, d, worst / tol1
 
 
 def _stage2(pr: _Problem, u, act, held, face, strong, P, d, frozen):
-    """Stage-2 multipliers: (index to release or None, nu, z2, violation relative to the tolerance)."""
-    free = ~held
-    u_F = u[free]
-    nu = -face.solution_dual(u_F)
-    z2 = np.zeros(u.shape[0])
-    if not held.any():
-        return None, nu, z2, 0.0
-    act_A = act[held]
+    """Stage-2 multipliers: ``(release, nu, z_A, violation)``: the index to release or None, the multipliers
+    of the equality rows and of the held bounds (None where the test did not need them), the violation
+    relative to the tolerance."""
+    if strong.shape[0] == 0:
+        return None, None, None, 0.0
     # Joints held by stage 1, pinned joints and frozen ones take stage-2 multipliers of either sign.
     strong = strong | frozen[held]
     if pr.pinned is not None:
         strong = strong | pr.pinned[held]
+    if strong.all():
+        return None, None, None, 0.0
+    free = ~held
+    u_F = u[free]
+    nu = -face.solution_dual(u_F)
+    act_A = act[held]
     weak = ~strong
     z_A = -(u[held] + pr.J[:, held].T.dot(nu))
     tol2 = DUAL_RTOL * (1.0 + float(_amax(np.abs(u))))
@@ -315,10 +338,24 @@ def _stage2(pr: _Problem, u, act, held, face, strong, P, d, frozen):
                 nu = nu + shifted
                 z_A = z_A - pr.J[:, held].T.dot(shifted)
                 wrong = np.where(weak, np.maximum(-act_A * z_A, 0.0) / norm, 0.0)
-    z2[held] = z_A
     worst = float(_amax(wrong))
     release = int(np.flatnonzero(held)[int(np.argmax(wrong))]) if worst > tol2 else None
-    return release, nu, z2, worst / tol2
+    return release, nu, z_A, worst / tol2
+
+
+def _multipliers(pr: _Problem, u, held, face, w, g, nu, z_A) -> tuple:
+    """``(z1, nu, z2)`` at a certified lexicographic point, from what the tests computed (None: not needed)."""
+    if g is None:
+        g = pr.J.T.dot(w)
+    z1 = np.where(held, -g, 0.0)
+    if nu is None:
+        nu = -face.dual(u[~held])
+    z2 = np.zeros(u.shape[0])
+    if z_A is None and held.any():
+        z_A = -(u[held] + pr.J[:, held].T.dot(nu))
+    if z_A is not None:
+        z2[held] = z_A
+    return z1, nu, z2
 
 
 def _sign_feasible_shift(J_F, J_W, z_W, act_W, tol) -> np.ndarray | None:
@@ -378,15 +415,16 @@ def solve(J, b, lb, ub, act, u0=None, *, lam: float = 0.0, steps: int | None = N
                 act[found] = 0
                 continue
             z1, violation = found
-            return Certified(x, act, w, z1, None, None, step, violation)
-        release, z1, strong, P, d, violation1 = _stage1(pr, x, act, w, face, held, frozen)
+            return Certified(x, act, w, step, violation, False, (z1, None, None))
+        release, g, strong, P, d, violation1 = _stage1(pr, x, act, w, face, held, frozen)
         if release is None:
-            release, nu, z2, violation2 = _stage2(pr, x, act, held, face, strong, P, d, frozen)
+            release, nu, z_A, violation2 = _stage2(pr, x, act, held, face, strong, P, d, frozen)
         if release is not None:
             act[release] = 0
             released = release
             continue
-        return Certified(x, act, w, z1, nu, z2, step, max(violation1, violation2))
+        return Certified(x, act, w, step, max(violation1, violation2), True,
+                         partial(_multipliers, pr, x, held, face, w, g, nu, z_A))
     return None
 
 

@@ -47,6 +47,21 @@ In the units of ``J_H^T J_H``: m^2/rad^2 for position rows.
 """
 
 _STAGE1_CACHE: dict[tuple[int, int, float], tuple[np.ndarray, ...]] = {}
+_INDEX_CACHE: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def joint_index(n: int, locked: tuple[int, ...], healthy: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Read-only index arrays of the healthy and the locked joints, cached per fault.
+
+    Indexing with an integer array skips the conversion that a list or tuple costs on every call.
+    """
+    key = (n, locked)
+    cached = _INDEX_CACHE.get(key)
+    if cached is None:
+        cached = (_readonly(np.array(healthy, dtype=np.intp)), _readonly(np.array(locked, dtype=np.intp)))
+        if len(_INDEX_CACHE) < 4096:
+            _INDEX_CACHE[key] = cached
+    return cached
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:
@@ -185,6 +200,11 @@ class QPProblem:
         """How many QPs the method solves: 2 (lexicographic) or 1 (weighted)."""
         return 2 if self.method == "lexicographic" else 1
 
+    @property
+    def index(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integer index arrays of the healthy and the locked joints (read-only)."""
+        return joint_index(self.n, self.locked, self.healthy)
+
     def full(self, u_H: np.ndarray) -> np.ndarray:
         """A correction on the healthy joints, as a length-n vector with zeros on the locked ones."""
         u = np.zeros(self.n)
@@ -256,9 +276,9 @@ class QPProblem:
 
 
 def _make(J, qd, locked, healthy, lb, ub, method, lam, conflicts=()) -> QPProblem:
-    H = list(healthy)
+    H, L = joint_index(J.shape[1], locked, healthy)
     J_H = J[:, H]
-    b = J[:, list(locked)].dot(qd[list(locked)])
+    b = J[:, L].dot(qd[L])
     return QPProblem(
         J=J,
         qd=qd,
@@ -301,7 +321,7 @@ def bounds_for(limits: Limits | None, qd: np.ndarray, healthy: tuple[int, ...]):
         raise LimitsError(f"limits must be an ftqp.Limits, got {type(limits).__name__}")
     if limits.n is not None and limits.n != qd.shape[0]:
         raise LimitsError(f"limits are for {limits.n} joints but the arm has {qd.shape[0]}")
-    return limits.resolve(qd, list(healthy))
+    return limits.resolve(qd, healthy if isinstance(healthy, np.ndarray) else list(healthy))
 
 
 def build(
@@ -364,7 +384,7 @@ def build(
     t0 = time.perf_counter()
     lam_value = check_method(method, lam)
     J, qd, fault = check_inputs(J, qd, locked)
-    lb, ub, conflicts = bounds_for(limits, qd, fault.healthy)
+    lb, ub, conflicts = bounds_for(limits, qd, joint_index(J.shape[1], fault.locked, fault.healthy)[0])
     prob = _make(J, qd, fault.locked, fault.healthy, lb, ub, method, lam_value, conflicts)
     prob.build_time = time.perf_counter() - t0
     return prob

@@ -76,9 +76,10 @@ class _Run:
 
     def backend_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lb, ub = self.lb, self.ub
-        if lb.size and lb.min() < -FAR_BOUND:
+        # The ufuncs' reduce, not ndarray.min/max, whose Python wrappers cost more than the reduction here.
+        if lb.size and np.minimum.reduce(lb) < -FAR_BOUND:
             lb = np.where(lb < -FAR_BOUND, -np.inf, lb)
-        if ub.size and ub.max() > FAR_BOUND:
+        if ub.size and np.maximum.reduce(ub) > FAR_BOUND:
             ub = np.where(ub > FAR_BOUND, np.inf, ub)
         return lb, ub
 
@@ -114,10 +115,11 @@ class _Run:
 def _result(run: _Run, u_H, act, status: Status, stages, attempts, answered_by: str, fast: bool = False):
     prob = run.prob
     # Every path hands over a point inside the box (clipped in normalised units, and the scalings are exact).
+    healthy, locked = prob.index
     u = np.zeros(prob.n)
-    u[prob.healthy,] = u_H
+    u[healthy] = u_H
     qd_after = prob.qd + u
-    qd_after[prob.locked,] = 0.0
+    qd_after[locked] = 0.0
     jump = prob.J_H.dot(u_H) - prob.b
     active: list = [None] * prob.n
     for k, a in zip(prob.healthy, act.tolist(), strict=True):
@@ -181,7 +183,7 @@ def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certifie
 def _stage2_arrays(run: _Run, out, point: activeset.Certified | None, u_n) -> tuple:
     """``(x_solver, x, y, z_box)`` of stage 2 in physical units."""
     s = run.scaling
-    certified = point is not None and point.nu is not None
+    certified = point is not None and point.lexicographic
     return (
         run.u(out.x) if out is not None else None,
         run.u(u_n if point is None else point.u),
@@ -202,7 +204,7 @@ def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u
         iterations=iterations_of(out) if out is not None else 0,
         solve_time=elapsed,
         _arrays=arrays,
-        polished=point is not None and point.nu is not None,
+        polished=point is not None and point.lexicographic,
         steps=0 if point is None else point.steps,
         dual_violation=0.0 if point is None else point.dual_violation,
         solver_called=out is not None,
@@ -249,9 +251,9 @@ def _raw_verdict(run: _Run, u_n) -> Status:
 
 def _hierarchical(run: _Run, attempts: list[Attempt]) -> QPResult | None:
     """Both stages in one backend call, polished and certified; None when the call failed or did not certify."""
+    lb, ub = run.backend_bounds()
     t = time.perf_counter()
-    out = run.backend.solve_lexicographic(run.J, run.b, run.lb, run.ub, verbose=run.verbose,
-                                          time_limit=run.time_limit)
+    out = run.backend.solve_lexicographic(run.J, run.b, lb, ub, verbose=run.verbose, time_limit=run.time_limit)
     elapsed = time.perf_counter() - t
     if not out.found or out.x is None or not np.isfinite(out.x).all():
         attempts.append(Attempt(run.backend.name, f"failed on both stages in one call: {status_of(out)}"))
