@@ -18,6 +18,16 @@ problems:
    ``ftqp.closed_form`` on the same faults.
 3. All 7 single faults of the Panda at one configuration with active limits
    (lexicographic, DAQP): the total time of the 7 calls.
+4. ``ftqp.solve`` against what a user would write with qpsolvers instead:
+   ``qpsolvers.solve_ls(J_H, b, lb=lb, ub=ub, solver="daqp")`` (which forms
+   ``J_H^T J_H``), then ``qpsolvers.solve_qp`` for the least-change stage
+   (:class:`Pipeline`), with the agreement of their jumps and the success
+   test on both.
+
+Run alone (it writes ``benchmarks/results/overhead.json``)::
+
+    python -m benchmarks.overhead            # 10 configurations, 200 calls per median
+    python -m benchmarks.overhead --quick
 
 The breakdown of ``ftqp.solve``'s time (cProfile, cumulative, per call) is
 part of the result, to say where the time goes.
@@ -46,10 +56,11 @@ from .run import api
 
 TARGETS = {
     "solve_vs_daqp_direct": 1.5,
+    "solve_vs_pipeline": 1.0,
     "fast_path_vs_closed_form": 2.0,
-    "panda_7_single_faults_ms": 1.0,
+    "panda_7_single_faults_ms": 0.5,
 }
-"""Upper bounds of the issue's targets (ratios; milliseconds)."""
+"""Upper bounds of the issues' targets (ratios; milliseconds; issue 14 for the pipeline and the 7 faults)."""
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -161,6 +172,38 @@ class DirectDAQP:
         return u
 
 
+class Pipeline:
+    """The two stages as a qpsolvers user would write them on DAQP: ``solve_ls``, then ``solve_qp``.
+
+    ``solve_ls`` forms ``J_H^T J_H``, which squares the condition number of
+    ``J_H``; the least-change stage is ``min ||u||^2`` subject to ``J_H u =
+    J_H u1`` and the box, with ``u1`` clipped into the box.
+    """
+
+    def __init__(self):
+        import qpsolvers
+
+        self._qpsolvers = qpsolvers
+
+    def __call__(self, J, qd, locked, limits):
+        n = J.shape[1]
+        healthy = [k for k in range(n) if k not in locked]
+        J_H = J[:, healthy]
+        b = J[:, locked] @ qd[locked]
+        lb, ub = limits.bounds(qd, healthy)
+        h = J_H.shape[1]
+        u1 = self._qpsolvers.solve_ls(J_H, b, lb=lb, ub=ub, solver="daqp")
+        if u1 is None:
+            raise RuntimeError("solve_ls on DAQP found no solution")
+        u1 = np.clip(u1, lb, ub)
+        u2 = self._qpsolvers.solve_qp(np.eye(h), np.zeros(h), A=J_H, b=J_H @ u1, lb=lb, ub=ub, solver="daqp")
+        if u2 is None:
+            raise RuntimeError("solve_qp on DAQP found no solution")
+        u = np.zeros(n)
+        u[healthy] = u2
+        return u
+
+
 def _profile(fn, calls: int, top: int = 14) -> str:
     prof = cProfile.Profile()
     prof.enable()
@@ -196,17 +239,25 @@ def measure(quick: bool = False) -> dict:
     active = panda_cases(configs, active=True)
     free = panda_cases(configs, active=False)
     direct = DirectDAQP()
+    pipeline = Pipeline()
 
-    t_solve, t_direct, diffs = [], [], []
+    t_solve, t_direct, t_pipeline, diffs, pipe_diffs, pipe_jumps = [], [], [], [], [], []
     ok_solve: list[bool] = []
     ok_direct: list[bool] = []
+    ok_pipeline: list[bool] = []
+    certified = 0
     for case in active:
         t_solve.append(_median_time(partial(solve, *case, solver="daqp"), repeats))
         t_direct.append(_median_time(partial(direct, *case), repeats))
-        res, u_direct = solve(*case, solver="daqp"), direct(*case)
+        t_pipeline.append(_median_time(partial(pipeline, *case), repeats))
+        res, u_direct, u_pipe = solve(*case, solver="daqp"), direct(*case), pipeline(*case)
+        certified += int(res.certified)
         diffs.append(float(np.abs(res.u - u_direct).max()))
+        pipe_diffs.append(float(np.abs(res.u - u_pipe).max()))
         prob, H = res.problem, list(res.problem.healthy)
-        for u, ok in ((res.u, ok_solve), (u_direct, ok_direct)):
+        jump_pipe = float(np.linalg.norm(prob.J_H @ u_pipe[H] - prob.b))
+        pipe_jumps.append(abs(jump_pipe - res.jump_norm) / max(float(np.linalg.norm(prob.b)), 1e-300))
+        for u, ok in ((res.u, ok_solve), (u_direct, ok_direct), (u_pipe, ok_pipeline)):
             ok.append(metrics.check(prob.J_H, prob.b, prob.lb, prob.ub, u[H]).success)
     t_fast, t_cf, fast_flags = [], [], []
     for J, qd, locked, lim in free:
@@ -227,6 +278,7 @@ def measure(quick: bool = False) -> dict:
 
     breakdown = _profile(partial(solve, *active[0], solver="daqp"), 200 if quick else 1000)
     ratio_solve = float(np.median(t_solve) / np.median(t_direct))
+    ratio_pipeline = float(np.median(t_solve) / np.median(t_pipeline))
     ratio_fast = float(np.median(t_fast) / np.median(t_cf))
     total_ms = float(np.median(totals) * 1e3)
     return {
@@ -239,6 +291,13 @@ def measure(quick: bool = False) -> dict:
         "max_difference_solve_vs_direct": float(max(diffs)),
         "success_solve": int(sum(ok_solve)),
         "success_direct": int(sum(ok_direct)),
+        "certified_solve": certified,
+        "pipeline_us": float(np.median(t_pipeline) * 1e6),
+        "solve_vs_pipeline": ratio_pipeline,
+        "solve_vs_pipeline_ok": ratio_pipeline <= TARGETS["solve_vs_pipeline"],
+        "max_difference_solve_vs_pipeline": float(max(pipe_diffs)),
+        "max_jump_difference_solve_vs_pipeline": float(max(pipe_jumps)),
+        "success_pipeline": int(sum(ok_pipeline)),
         "fast_path_us": float(np.median(t_fast) * 1e6),
         "closed_form_us": float(np.median(t_cf) * 1e6),
         "fast_path_taken": all(fast_flags),
@@ -246,6 +305,28 @@ def measure(quick: bool = False) -> dict:
         "fast_path_vs_closed_form_ok": ratio_fast <= TARGETS["fast_path_vs_closed_form"],
         "panda_7_single_faults_ms": total_ms,
         "panda_7_single_faults_ok": total_ms < TARGETS["panda_7_single_faults_ms"],
+        "panda_7_single_faults_target_ms": TARGETS["panda_7_single_faults_ms"],
         "profile_calls": 200 if quick else 1000,
         "profile": breakdown,
     }
+
+
+def main(argv=None) -> int:
+    """Run :func:`measure` alone, print its figures and write ``benchmarks/results/overhead.json``."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.overhead", description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="3 configurations, 30 calls per median")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "overhead.json")
+    args = parser.parse_args(argv)
+    out = measure(quick=args.quick)
+    figures = {k: v for k, v in out.items() if k != "profile"}
+    args.out.write_text(json.dumps(figures, indent=2) + "\n")
+    for key, value in figures.items():
+        print(f"{key:42s} {value:.4g}" if isinstance(value, float) else f"{key:42s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

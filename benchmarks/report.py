@@ -267,11 +267,18 @@ def targets_table(throughput: dict | None, overhead: dict | None) -> list[dict]:
                      "measured": f"{overhead['solve_vs_daqp_direct']:.2f}x ({overhead['solve_daqp_us']:.0f} µs vs "
                                  f"{overhead['direct_daqp_us']:.0f} µs)",
                      "met": overhead["solve_vs_daqp_direct_ok"]})
+        if "solve_vs_pipeline" in overhead:
+            rows.append({"target": "ftqp.solve(solver='daqp') no slower than qpsolvers solve_ls + solve_qp on DAQP",
+                         "measured": f"{overhead['solve_vs_pipeline']:.2f}x ({overhead['solve_daqp_us']:.0f} µs vs "
+                                     f"{overhead['pipeline_us']:.0f} µs)",
+                         "met": overhead["solve_vs_pipeline_ok"]})
         rows.append({"target": "fast path (no limit active): <= 2x ftqp.closed_form",
                      "measured": f"{overhead['fast_path_vs_closed_form']:.2f}x ({overhead['fast_path_us']:.0f} µs vs "
                                  f"{overhead['closed_form_us']:.0f} µs)",
                      "met": overhead["fast_path_vs_closed_form_ok"]})
-        rows.append({"target": "all 7 single faults of the Panda, active limits, lexicographic DAQP: < 1 ms in total",
+        limit = overhead.get("panda_7_single_faults_target_ms", 1.0)
+        rows.append({"target": f"all 7 single faults of the Panda, active limits, lexicographic DAQP: < {limit:g} ms "
+                               "in total",
                      "measured": f"{overhead['panda_7_single_faults_ms']:.2f} ms",
                      "met": overhead["panda_7_single_faults_ok"]})
     return rows

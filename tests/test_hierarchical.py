@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 import ftqp
+from benchmarks import daqp_soft_rows
+from benchmarks.overhead import Pipeline
 from ftqp.backends import registry
 from ftqp.qp.scaling import Scaling
 from ftqp.qp.solve import HIERARCHICAL
@@ -64,18 +66,26 @@ def test_soft_task_rows_would_weigh_residuals_by_their_row_norms():
 
     ``min (u - 1)^2 + (10 u)^2`` has its minimum at ``u = 1/101``; with the
     rows ``[1]`` and ``[10]`` as soft constraints DAQP returns ``u = 1/2``,
-    the minimum of ``(u - 1)^2 + u^2``, the residuals divided by the row norms.
+    the minimum of ``(u - 1)^2 + u^2``, the residuals divided by the row norms
+    (the reproducer of docs/qp.md, benchmarks/daqp_soft_rows.py).
     """
-    from ctypes import c_int
-
-    import daqp
-
-    A, b = np.array([[1.0], [10.0]]), np.array([1.0, 0.0])
-    upper, lower = np.array([10.0, *b]), np.array([-10.0, *b])
-    x, _, flag, _ = daqp.solve(None, None, A, upper, lower, np.zeros(3, dtype=c_int), np.array([1, 3], dtype=c_int))
-    assert flag > 0 and x[0] == pytest.approx(0.5, abs=1e-6)
-    ftqp_form = registry.get("daqp").solve_lexicographic(A, b, np.array([-10.0]), np.array([10.0]))
+    small = daqp_soft_rows.minimal()
+    assert small["least_squares"] == pytest.approx(1.0 / 101.0, rel=1e-12)
+    assert small["soft_rows_exitflag"] > 0 and small["soft_rows"] == pytest.approx(0.5, abs=1e-6)
+    assert small["residual_variables"] == pytest.approx(1.0 / 101.0, rel=1e-5)
+    ftqp_form = registry.get("daqp").solve_lexicographic(np.array([[1.0], [10.0]]), np.array([1.0, 0.0]),
+                                                        np.array([-10.0]), np.array([10.0]))
     assert ftqp_form.x[0] == pytest.approx(1.0 / 101.0, rel=1e-5)
+
+
+def test_equal_norm_rotation_keeps_the_least_squares_objective():
+    rng = np.random.default_rng(5)
+    for m in (2, 3, 6):
+        A = rng.standard_normal((m, 7)) * rng.uniform(0.01, 10.0, (m, 1))
+        Q = daqp_soft_rows.equal_norm_rotation(A)
+        norms = np.linalg.norm(Q @ A, axis=1)
+        np.testing.assert_allclose(Q @ Q.T, np.eye(m), atol=1e-13)
+        np.testing.assert_allclose(norms, np.full(m, np.linalg.norm(A) / np.sqrt(m)), rtol=1e-10)
 
 
 def _ill_conditioned_case(seed: int, cond: float):
@@ -87,18 +97,14 @@ def _ill_conditioned_case(seed: int, cond: float):
     return J_H, b, np.full(6, -bound), np.full(6, bound)
 
 
-def _pipeline(J_H, b, lb, ub):
-    """What a user would write with qpsolvers: ``solve_ls`` (which forms ``J_H^T J_H``), then the least-change QP."""
-    import qpsolvers
-
-    h = J_H.shape[1]
+def _pipeline(J, qd, locked, lim):
+    """What a user would write with qpsolvers (benchmarks.overhead.Pipeline): ``solve_ls``, then the least-change QP."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        u1 = qpsolvers.solve_ls(J_H, b, lb=lb, ub=ub, solver="daqp")
-        if u1 is None:
+        try:
+            return Pipeline()(J, qd, locked, lim)
+        except RuntimeError:  # no solution found
             return None
-        u1 = np.clip(u1, lb, ub)
-        return qpsolvers.solve_qp(np.eye(h), np.zeros(h), A=J_H, b=J_H @ u1, lb=lb, ub=ub, solver="daqp")
 
 
 def test_ill_conditioned_jacobian_the_pipeline_is_off_ftqp_is_exact():
@@ -114,7 +120,8 @@ def test_ill_conditioned_jacobian_the_pipeline_is_off_ftqp_is_exact():
         assert res.certified
         assert res.jump_norm <= ref.jump + 1e-9 * np.linalg.norm(b)
         assert np.max(np.abs(res.u_healthy - ref.u)) <= 1e-7 * (1.0 + np.max(np.abs(ref.u)))
-        u = _pipeline(J_H, b, lb, ub)
-        pipeline_off.append(np.inf if u is None else float(np.max(np.abs(u - ref.u)) / (1.0 + np.max(np.abs(ref.u)))))
+        u = _pipeline(J, qd, [6], lim)
+        off = np.inf if u is None else float(np.max(np.abs(u[:6] - ref.u)) / (1.0 + np.max(np.abs(ref.u))))
+        pipeline_off.append(off)
     # Squaring J_H squares its condition number (1e14): the pipeline's answer is off by 0.2-0.4 on most cases.
     assert sum(off > 1e-2 for off in pipeline_off) >= 3
