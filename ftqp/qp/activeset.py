@@ -128,8 +128,27 @@ class Certified:
         return self._values()[2]
 
 
+def _constant_mask(value: bool) -> np.ndarray:
+    mask = np.full(256, value)
+    mask.setflags(write=False)
+    return mask
+
+
+_ALL = _constant_mask(True)
+_NONE = _constant_mask(False)
+
+
+def _mask(value: bool, n: int) -> np.ndarray:
+    """A read-only boolean array of ``n`` equal values (a view of a constant for small ``n``: the hot path)."""
+    base = _ALL if value else _NONE
+    return base[:n] if n <= base.shape[0] else np.full(n, value)
+
+
 _amax = np.maximum.reduce
 """``max`` of a non-empty array without ``ndarray.max``'s Python wrapper (this is the hot path)."""
+
+_all = np.logical_and.reduce
+"""``all`` without ``ndarray.all``'s Python wrapper."""
 
 
 def _max_abs(x: np.ndarray) -> float:
@@ -278,13 +297,13 @@ def _stage1(pr: _Problem, u, act, w, face, held, frozen):
     act_A = act[held]
     if w_norm <= tol1 or act_A.size == 0:
         # |mu_i| <= ||w||: no release can shrink the jump, and no joint is held by stage 1.
-        return None, None, np.zeros(act_A.shape[0], dtype=bool), None, None, 0.0
+        return None, None, _mask(False, act_A.shape[0]), None, None, 0.0
     g = pr.J.T.dot(w)
     signed = act_A * g[held]
     # Since d_i <= ||j_i|| <= ||J_H||_F and |g_i| <= d_i ||w||, a raw multiplier of the right sign and beyond
     # this bound has a normalised one of the right sign beyond tol1, on an independent direction.
     if float(_amax(signed)) < -max(tol1 * pr.scale, pr.rank_tol * w_norm) * 4.0:
-        return None, g, np.ones(act_A.shape[0], dtype=bool), None, None, 0.0
+        return None, g, _mask(True, act_A.shape[0]), None, None, 0.0
     free = ~held
     P, d = _compensation(face, pr.J[:, held])
     # g_i - p_i^T g_F removes the rounding of w along range(J_F), which d_i would otherwise amplify.
@@ -293,7 +312,8 @@ def _stage1(pr: _Problem, u, act, w, face, held, frozen):
     mu = np.zeros(d.shape[0])
     mu[independent] = reduced[independent] / d[independent]
     wrong = np.maximum(act_A * mu, 0.0)
-    wrong[frozen[held]] = 0.0
+    if frozen is not None:
+        wrong[frozen[held]] = 0.0
     if pr.pinned is not None:
         wrong[pr.pinned[held]] = 0.0
     worst = float(wrong.max())
@@ -306,13 +326,15 @@ def _stage2(pr: _Problem, u, act, held, face, strong, P, d, frozen):
     """Stage-2 multipliers: ``(release, nu, z_A, violation)``: the index to release or None, the multipliers
     of the equality rows and of the held bounds (None where the test did not need them), the violation
     relative to the tolerance."""
-    if strong.shape[0] == 0:
+    # Joints held by stage 1, pinned joints and frozen ones take stage-2 multipliers of either sign: when every
+    # held joint is one of them, there is nothing to test.
+    if strong.shape[0] == 0 or _all(strong):
         return None, None, None, 0.0
-    # Joints held by stage 1, pinned joints and frozen ones take stage-2 multipliers of either sign.
-    strong = strong | frozen[held]
+    if frozen is not None:
+        strong = strong | frozen[held]
     if pr.pinned is not None:
         strong = strong | pr.pinned[held]
-    if strong.all():
+    if _all(strong):
         return None, None, None, 0.0
     free = ~held
     u_F = u[free]
@@ -392,6 +414,7 @@ def solve(J, b, lb, ub, act, u0=None, *, lam: float = 0.0, steps: int | None = N
     # its multiplier is rounding on a degenerate face. It stays held, and its multiplier is ignored, until a step
     # moves the point.
     frozen = np.zeros(J.shape[1], dtype=bool)
+    any_frozen = False
     released = None
     limit = max_steps(J.shape[1]) if steps is None else steps
     for step in range(limit + 1):
@@ -402,8 +425,10 @@ def solve(J, b, lb, ub, act, u0=None, *, lam: float = 0.0, steps: int | None = N
             fraction, blocked = _advance(x, _target(x, p, face, pr, act), pr, act)
             if blocked is not None and blocked == released and fraction <= 0.0:
                 frozen[blocked] = True
+                any_frozen = True
             elif fraction > 0.0:
                 frozen[:] = False
+                any_frozen = False
             released = None
             continue
         x = np.minimum(np.maximum(p, lb), ub)
@@ -416,9 +441,10 @@ def solve(J, b, lb, ub, act, u0=None, *, lam: float = 0.0, steps: int | None = N
                 continue
             z1, violation = found
             return Certified(x, act, w, step, violation, False, (z1, None, None))
-        release, g, strong, P, d, violation1 = _stage1(pr, x, act, w, face, held, frozen)
+        held_frozen = frozen if any_frozen else None
+        release, g, strong, P, d, violation1 = _stage1(pr, x, act, w, face, held, held_frozen)
         if release is None:
-            release, nu, z_A, violation2 = _stage2(pr, x, act, held, face, strong, P, d, frozen)
+            release, nu, z_A, violation2 = _stage2(pr, x, act, held, face, strong, P, d, held_frozen)
         if release is not None:
             act[release] = 0
             released = release

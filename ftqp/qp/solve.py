@@ -31,6 +31,9 @@ from .scaling import Scaling
 
 _ACTIVE_NAMES = {-1: "lower", 0: None, 1: "upper"}
 
+_all = np.logical_and.reduce
+"""``all`` without ``ndarray.all``'s Python wrapper (the hot path)."""
+
 SETTLED = "settled by the certificate of stage 1's point (no solver call)"
 """Stage 2's status when stage 1's certified point is already the lexicographic optimum."""
 
@@ -214,7 +217,7 @@ def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u
 def _fast_path(run: _Run) -> QPResult | None:
     """The closed form ``pinv(J_H) b`` (Eq. 56), when it lies within the bounds: the exact lexicographic optimum."""
     u_n = Face(run.J, 0.0).solve(run.b)
-    if (u_n >= run.lb).all() and (u_n <= run.ub).all():
+    if _all(u_n >= run.lb) and _all(u_n <= run.ub):
         u = run.u(u_n)
         return _result(run, u, run.prob.active(u), Status.OPTIMAL, (), (), "closed form", fast=True)
     return None
@@ -255,7 +258,7 @@ def _hierarchical(run: _Run, attempts: list[Attempt]) -> QPResult | None:
     t = time.perf_counter()
     out = run.backend.solve_lexicographic(run.J, run.b, lb, ub, verbose=run.verbose, time_limit=run.time_limit)
     elapsed = time.perf_counter() - t
-    if not out.found or out.x is None or not np.isfinite(out.x).all():
+    if not out.found or out.x is None or not _all(np.isfinite(out.x)):
         attempts.append(Attempt(run.backend.name, f"failed on both stages in one call: {status_of(out)}"))
         return None
     x = out.x[: run.J.shape[1]]
