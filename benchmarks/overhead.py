@@ -230,8 +230,10 @@ def measure(quick: bool = False) -> dict:
     -------
     dict
         Times (microseconds), ratios, whether each target holds, the largest
-        difference between ``ftqp.solve`` and the direct DAQP stages (rad/s),
-        and the cProfile breakdown of ``ftqp.solve``.
+        difference between ``ftqp.solve`` and the direct DAQP stages and the
+        pipeline (rad/s), the pipeline's jump minus ftqp's (largest and
+        smallest, m/s: positive where ftqp's is smaller), the success test's
+        counts, and the cProfile breakdown of ``ftqp.solve``.
     """
     solve, _ = api()
     configs = 3 if quick else 10
@@ -255,8 +257,7 @@ def measure(quick: bool = False) -> dict:
         diffs.append(float(np.abs(res.u - u_direct).max()))
         pipe_diffs.append(float(np.abs(res.u - u_pipe).max()))
         prob, H = res.problem, list(res.problem.healthy)
-        jump_pipe = float(np.linalg.norm(prob.J_H @ u_pipe[H] - prob.b))
-        pipe_jumps.append(abs(jump_pipe - res.jump_norm) / max(float(np.linalg.norm(prob.b)), 1e-300))
+        pipe_jumps.append(float(np.linalg.norm(prob.J_H @ u_pipe[H] - prob.b)) - res.jump_norm)
         for u, ok in ((res.u, ok_solve), (u_direct, ok_direct), (u_pipe, ok_pipeline)):
             ok.append(metrics.check(prob.J_H, prob.b, prob.lb, prob.ub, u[H]).success)
     t_fast, t_cf, fast_flags = [], [], []
@@ -296,7 +297,8 @@ def measure(quick: bool = False) -> dict:
         "solve_vs_pipeline": ratio_pipeline,
         "solve_vs_pipeline_ok": ratio_pipeline <= TARGETS["solve_vs_pipeline"],
         "max_difference_solve_vs_pipeline": float(max(pipe_diffs)),
-        "max_jump_difference_solve_vs_pipeline": float(max(pipe_jumps)),
+        "max_jump_excess_pipeline_mps": float(max(pipe_jumps)),
+        "min_jump_excess_pipeline_mps": float(min(pipe_jumps)),
         "success_pipeline": int(sum(ok_pipeline)),
         "fast_path_us": float(np.median(t_fast) * 1e6),
         "closed_form_us": float(np.median(t_cf) * 1e6),
