@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -108,3 +109,150 @@ def test_make_controller_builds_the_mpc_controller():
     ctrl = make_controller("mpc", ftqp.models.panda(), "casadi:osqp", horizon=3)
     assert isinstance(ctrl, MPCController) and (ctrl.plugin, ctrl.horizon) == ("osqp", 3)
     assert make_controller("mpc", ftqp.models.panda()).horizon == 10
+
+
+def _limited_step(N_fault=(1,)):
+    """A Panda step 0.12 rad from joint 1's upper limit at 1 rad/s towards it, nominal 1.5 rad/s: limits bind."""
+    arm = ftqp.models.panda()
+    q = np.array(scenarios.PANDA_READY)
+    q[0] = arm.q_max[0] - 0.12
+    qd = np.array([1.5, 0.3, -0.4, 0.5, 0.2, -0.6, 0.8])
+    prev = np.where(np.isin(np.arange(7), N_fault), 0.0, qd)
+    prev[0] = 1.0
+    return _step(arm, q, qd, N_fault, qd_prev=prev)
+
+
+def _objective(ctrl, step, v):
+    """Eq. M2 of the plan ``v`` (N, n_H), evaluated independently of the layouts."""
+    healthy = list(step.fault.healthy)
+    J_H = step.J[:, healthy]
+    target = step.J @ step.qd_nom
+    w = ctrl.weights
+    reg = w.regularisation * np.sum((v - step.qd_nom[healthy]) ** 2)
+    return w.velocity * np.sum((v @ J_H.T - target) ** 2) + reg
+
+
+def _within_limits(step, v, tol=1e-7):
+    """The plan keeps Eq. M3-M5, checked from the arm's limits directly."""
+    arm, dt = step.arm, step.dt
+    healthy = list(step.fault.healthy)
+    lb, ub = step.limits.bounds(step.qd_nom, healthy)
+    assert np.all(v[0] >= step.qd_nom[healthy] + lb - tol) and np.all(v[0] <= step.qd_nom[healthy] + ub + tol)
+    assert np.all(np.abs(v) <= arm.qd_max[healthy] + tol)
+    assert np.all(np.abs(np.diff(v, axis=0)) <= arm.qdd_max[healthy] * dt + tol)
+    q = step.q[healthy] + dt * np.cumsum(v, axis=0)
+    assert np.all(q >= arm.q_min[healthy] - tol) and np.all(q <= arm.q_max[healthy] + tol)
+    c = arm.qd_max[healthy] / (2 * arm.qdd_max[healthy]) + dt / 2
+    stop = q[-1] + c * v[-1]
+    assert np.all(stop <= arm.q_max[healthy] + tol) and np.all(stop >= arm.q_min[healthy] - tol)
+
+
+@pytest.mark.parametrize("N", [4, 12, 40])
+def test_the_staged_and_dense_layouts_reach_the_same_optimum_on_different_solvers(N):
+    step = _limited_step()
+    plans = {}
+    for plugin, layout in (("qpoases", "dense"), ("hpipm", "staged"), ("osqp", "staged")):
+        ctrl = MPCController(horizon=N, plugin=plugin, layout=layout)
+        ctrl.command(step)
+        assert ctrl.solves == 1, ctrl.last_failure
+        plans[plugin, layout] = ctrl._plan
+        _within_limits(step, ctrl._plan, tol=1e-5 if plugin == "osqp" else 1e-7)
+    costs = {k: _objective(ctrl, step, v) for k, v in plans.items()}
+    ref = costs["qpoases", "dense"]
+    for key, cost in costs.items():
+        rtol = 1e-4 if key[0] == "osqp" else 1e-7  # OSQP stops at eps_abs = 1e-6
+        assert abs(cost - ref) <= rtol * max(1.0, abs(ref)), (key, cost, ref)
+    # The limits bind: joint 1 cannot reach its nominal speed (acceleration limit) nor keep it (position).
+    step0 = plans["qpoases", "dense"][0, 0]
+    assert step0 <= 1.0 + step.arm.qdd_max[0] * step.dt + 1e-9
+
+
+def test_the_staged_layout_states_follow_its_dynamics():
+    from ftqp.controllers.mpc_layouts import StagedLayout
+
+    step = _limited_step()
+    ctrl = MPCController(horizon=6, plugin="hpipm")
+    ctrl._lag = np.zeros(3)
+    hz = ctrl._horizon(step, list(step.fault.healthy), None)
+    layout = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake)
+    v = np.random.default_rng(3).standard_normal((hz.N, hz.nh))
+    data = layout.data(hz, v)
+    np.testing.assert_allclose(layout.velocities(data.x0), v, atol=0)
+    dynamics = layout.A_dense[: hz.N * 2 * hz.nh] @ data.x0
+    np.testing.assert_allclose(dynamics, 0.0, atol=1e-12)
+    # The terminal row is q_N - q + c v_{N-1}.
+    term = layout.A_dense[hz.N * 2 * hz.nh:] @ data.x0
+    np.testing.assert_allclose(term, hz.dt * v.sum(axis=0) + hz.brake * v[-1], atol=1e-12)
+    # CasADi's matrices hold the same numbers as the dense ones.
+    np.testing.assert_array_equal(np.asarray(layout.A.full()), layout.A_dense)
+    H = np.asarray(data.H.full())
+    w = layout._w
+    np.testing.assert_array_equal(H[np.ix_(w[2], w[2])], hz.blocks[2])
+    assert np.count_nonzero(H) == np.count_nonzero(hz.blocks)
+
+
+def test_hpipm_on_panda_limits_keeps_every_limit_and_beats_the_greedy_qp():
+    sc = scenarios.get_scenario("panda-limits")
+    ctrl = MPCController(horizon=10, plugin="hpipm")
+    mpc = simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=ctrl, dt=sc.dt, nominal=sc.nominal)
+    qp = simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller="qp", dt=sc.dt, nominal=sc.nominal)
+    assert mpc.metrics.limit_violations == 0 and ctrl.fallbacks == 0, ctrl.last_failure
+    assert mpc.extra["mpc_layout"] == "staged"
+    assert mpc.metrics.rms_position_error <= qp.metrics.rms_position_error
+
+
+def test_jacobians_along_the_plan_are_the_arm_jacobians_at_the_planned_configurations():
+    step = _limited_step()
+    ctrl = MPCController(horizon=5, plugin="hpipm", jacobian="plan")
+    idx = list(step.fault.healthy)
+    guess = np.random.default_rng(4).uniform(-1, 1, (5, len(idx)))
+    Js = ctrl._jacobians(step, idx, guess)
+    for k in range(5):
+        q = step.q.copy()
+        q[idx] += step.dt * guess[:k].sum(axis=0)
+        _, J = step.arm.pose_and_jacobian(q[None], rows="xyz")
+        np.testing.assert_allclose(Js[k], J[0][:, idx], atol=1e-12)
+    # Without a previous plan, and in the frozen mode, every stage has the current Jacobian.
+    np.testing.assert_array_equal(ctrl._jacobians(step, idx, None)[4], step.J[:, idx])
+    frozen = MPCController(horizon=5, plugin="hpipm")
+    np.testing.assert_array_equal(frozen._jacobians(step, idx, guess)[4], step.J[:, idx])
+
+
+def test_a_run_relinearised_along_the_plan_keeps_every_limit():
+    sc = scenarios.get_scenario("panda-limits")
+    ctrl = MPCController(horizon=10, plugin="hpipm", jacobian="plan")
+    res = simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=ctrl, dt=sc.dt, nominal=sc.nominal)
+    assert res.metrics.limit_violations == 0 and ctrl.fallbacks == 0
+    assert res.extra["mpc_jacobian"] == "plan"
+
+
+def test_solver_failures_mid_run_fall_back_to_the_greedy_qp_and_are_counted_in_the_metrics(tmp_path):
+    from ftqp.simulation import io
+
+    sc = scenarios.get_scenario("panda-limits")
+    # Two interior-point iterations are too few for any plan: every step fails, as a real failure would.
+    ctrl = MPCController(horizon=10, plugin="hpipm", options={"hpipm": {"iter_max": 2}})
+    res = simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller=ctrl, dt=sc.dt, nominal=sc.nominal)
+    qp = simulate(sc.arm, sc.trajectory, sc.q0, sc.faults, controller="qp", dt=sc.dt, nominal=sc.nominal)
+    assert ctrl.solves == 0 and ctrl.fallbacks == 751 and "hpipm" in ctrl.last_failure
+    assert res.metrics.limit_violations == 0
+    np.testing.assert_allclose(res.qd, qp.qd, atol=1e-9)  # the fallback is the greedy qp controller
+    io.save_result(res, tmp_path / "run", sc.name, {}, csv_file=False)
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["extra"]["mpc_fallbacks"] == 751 and metrics["extra"]["mpc_solves"] == 0
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"layout": "banded"}, "unknown mpc layout"),
+    ({"plugin": "hpipm", "layout": "dense"}, "needs the staged"),
+    ({"jacobian": "exact"}, "unknown mpc jacobian mode"),
+])
+def test_bad_layouts_and_jacobian_modes_are_input_errors(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        MPCController(**kwargs)
+
+
+def test_options_a_plugin_rejects_are_an_input_error():
+    ctrl = MPCController(horizon=3, plugin="hpipm", options={"hpipm": {"no_such_option": 1}})
+    with pytest.raises(InputError, match="casadi:hpipm rejects"):
+        ctrl.command(_limited_step())

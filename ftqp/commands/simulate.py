@@ -62,9 +62,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--no-fault", action="store_true", help="run without any fault")
     p.add_argument("--controller", default="compensate", choices=CONTROLLER_CHOICES,
                    help="fault controller (default compensate); 'all' runs compensate, qp and restart and draws a "
-                   "comparison")
+                   "comparison (not mpc: a plan costs 10 to 1000 times a qp step, see docs/simulation.md; run "
+                   "--controller mpc on its own)")
     p.add_argument("--solver", help="QP backend of the qp controller (see ftqp.solvers()), or CasADi conic plugin "
-                   "of the mpc controller (default qpoases)")
+                   "of the mpc controller (default qpoases; hpipm solves the plan in OCP structure)")
     p.add_argument("--horizon", type=int, metavar="N", help="steps planned by the mpc controller (default 10)")
     p.add_argument("--dt", type=float, help="time step (s); default 0.001")
     p.add_argument("--feedback", type=float, default=0.0, metavar="K",

@@ -1,10 +1,12 @@
-"""A receding-horizon fault controller: a dense QP over N steps, solved by a CasADi conic plugin (docs/simulation.md).
+"""A receding-horizon fault controller: a QP over N steps on a CasADi conic plugin (docs/simulation.md).
 
 At every step it plans the healthy joints' velocities ``v_0 .. v_{N-1}`` over
-the next ``N`` control periods (the controls are the velocity increments
-``v_k - v_{k-1} = a_k dt``, the states the positions and velocities), applies
-``v_0`` and plans again at the next step. The formulation, its weights and its
-limits are in ``docs/simulation.md`` (section "The mpc controller").
+the next ``N`` control periods (states: positions and velocities; controls:
+the velocity increments ``v_k - v_{k-1} = qdd_k dt``), applies ``v_0`` and
+plans again at the next step. The plan is laid out dense (condensed, any
+plugin) or staged (OCP structure, for hpipm), :mod:`.mpc_layouts`. The
+formulation, its weights and its limits are in ``docs/simulation.md``
+(section "The mpc controller").
 """
 
 from __future__ import annotations
@@ -15,15 +17,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InfeasibleBoundsError, InputError, SolverError, UnknownNameError
+from ..errors import InfeasibleBoundsError, InputError, SolverError
 from .base import Controller, StepState
+from .mpc_layouts import LAYOUTS, Horizon
+from .mpc_plugins import TOLERANCES, available_plugins, check_plugin, pick_layout, plugin_options
 from .qp import QPController
-
-_BIG = 1e8
-"""Stand-in for an infinite bound (rad/s, rad): some conic plugins reject inf."""
 
 FEASIBILITY_TOL = 1e-7
 """Largest excess over a bound (rad/s or rad) accepted in a plan; a worse answer counts as a solver failure."""
+
+JACOBIANS = ("frozen", "plan")
+"""Where the horizon's Jacobians are evaluated: at the current configuration for every stage (``"frozen"``), or
+stage k at the configuration the previous plan, shifted by one step, reaches at k (``"plan"``, docs/simulation.md)."""
 
 
 @dataclass(frozen=True)
@@ -48,44 +53,6 @@ class MPCWeights:
     regularisation: float = 1e-9
 
 
-def available_plugins() -> list[str]:
-    """The CasADi conic plugins the mpc controller can use here (ftqp's CasADi plugins that load)."""
-    from ..backends.casadi_backend import PLUGINS, _has_conic
-
-    return [p for p in PLUGINS if _has_conic(p)]
-
-
-def _plugin_options(plugin: str, verbose: bool) -> dict:
-    from ..backends import casadi_backend as cb
-
-    options = {**cb._COMMON_OPTIONS, **copy.deepcopy(cb.PLUGIN_SETTINGS.get(plugin, {}))}
-    if plugin == "qpoases":
-        options["hessian_type"] = "posdef"  # the regularisation makes H positive definite
-        # From its default start (every bound at its lower end) qpOASES stops on a wrong working set when
-        # H is as ill-conditioned as the small regularisation makes it (off by a whole qdd_max dt at N = 1).
-        options["initialStatusBounds"] = "inactive"
-    if plugin == "osqp":
-        options["osqp"]["polish"] = False  # CasADi's OSQP interface prints a polishing notice from C otherwise
-    if verbose:
-        for key, value in cb._VERBOSE_OPTIONS.get(plugin, {}).items():
-            options[key] = {**options.get(key, {}), **value} if isinstance(value, dict) else value
-        options["verbose"] = True
-    return options
-
-
-@dataclass
-class _Plan:
-    """A dense QP ``min 1/2 x'Hx + g'x, lbx <= x <= ubx, lba <= A x <= uba`` over ``x = (v_0, .., v_{N-1})``."""
-
-    H: np.ndarray
-    g: np.ndarray
-    A: np.ndarray
-    lba: np.ndarray
-    uba: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
-
-
 @dataclass
 class MPCController(Controller):
     """Receding-horizon control of the healthy joints over ``horizon`` steps (docs/simulation.md, Eq. M1-M5).
@@ -96,8 +63,15 @@ class MPCController(Controller):
         N, the number of control periods planned (>= 1).
     plugin : str
         CasADi conic plugin (:func:`available_plugins`; default qpoases).
+    layout : {"dense", "staged"} or None
+        The QP's layout (:mod:`ftqp.controllers.mpc_layouts`); None: staged for hpipm and OSQP, dense otherwise.
+    jacobian : {"frozen", "plan"}
+        The horizon's Jacobians (:data:`JACOBIANS`).
     weights : MPCWeights
         Objective weights.
+    options : dict or None
+        CasADi options merged over ftqp's settings for the plugin (:func:`.mpc_plugins.plugin_options`), e.g.
+        ``{"hpipm": {"iter_max": 30}}``.
     fallback_solver : str
         Backend of the greedy :class:`QPController` that commands a step on which the plan fails.
     verbose : bool
@@ -106,7 +80,7 @@ class MPCController(Controller):
     Raises
     ------
     ftqp.errors.InputError
-        A horizon that is not a positive integer.
+        A horizon that is not a positive integer, an unknown layout or Jacobian mode, or the dense layout on hpipm.
     ftqp.errors.UnknownNameError
         A plugin that is not available here (the message lists those that are).
     ftqp.errors.InfeasibleBoundsError
@@ -121,12 +95,15 @@ class MPCController(Controller):
         Steps on which the plan failed (solver failure, or an answer outside the bounds by more than
         :data:`FEASIBILITY_TOL`) and the greedy qp controller commanded instead; ``last_failure`` says why.
     solve_times : list of float
-        Wall time of each conic solve (s).
+        Wall time of each conic solve (s), CasADi's interface included.
     """
 
     horizon: int = 10
     plugin: str = "qpoases"
+    layout: str | None = None
+    jacobian: str = "frozen"
     weights: MPCWeights = field(default_factory=MPCWeights)
+    options: dict | None = None
     fallback_solver: str = "daqp"
     verbose: bool = False
     solves: int = 0
@@ -140,19 +117,20 @@ class MPCController(Controller):
         if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
             raise InputError(f"horizon must be a positive number of steps, got {h!r}")
         self.horizon = int(h)
-        plugins = available_plugins()
-        if self.plugin not in plugins:
-            raise UnknownNameError(f"unknown or unavailable CasADi conic plugin {self.plugin!r} for the mpc "
-                                   f"controller; available here: {', '.join(plugins) or 'none'}")
+        check_plugin(self.plugin)
+        self.layout = pick_layout(self.plugin, self.layout)
+        if self.jacobian not in JACOBIANS:
+            raise InputError(f"unknown mpc jacobian mode {self.jacobian!r}; use one of {JACOBIANS}")
         self._solvers: dict[tuple, object] = {}
+        self._layouts: dict[tuple, object] = {}
         self._greedy = QPController(solver=self.fallback_solver)
         self.reset()
 
     def __deepcopy__(self, memo):
-        # The built CasADi solvers are shared, not copied: a copy only evaluates a command.
+        # The built CasADi solvers and layouts are shared, not copied: a copy only evaluates a command.
         clone = copy.copy(self)
         for key, value in self.__dict__.items():
-            if key != "_solvers":
+            if key not in ("_solvers", "_layouts"):
                 setattr(clone, key, copy.deepcopy(value, memo))
         return clone
 
@@ -167,7 +145,8 @@ class MPCController(Controller):
 
     def extra(self) -> dict:
         times = np.asarray(self.solve_times) * 1e3
-        return {"mpc_horizon": self.horizon, "mpc_plugin": self.plugin, "mpc_solves": self.solves,
+        return {"mpc_horizon": self.horizon, "mpc_plugin": self.plugin, "mpc_layout": self.layout,
+                "mpc_jacobian": self.jacobian, "mpc_solves": self.solves,
                 "mpc_fallbacks": self.fallbacks, "mpc_last_failure": self.last_failure,
                 "mpc_solve_ms_median": float(np.median(times)) if times.size else None,
                 "mpc_solve_ms_p95": float(np.percentile(times, 95)) if times.size else None,
@@ -180,9 +159,11 @@ class MPCController(Controller):
             self._checked = True
         if self._lag is None:
             self._lag = np.zeros(step.J.shape[0])
-        plan = self._problem(step, healthy)
+        idx = list(healthy)
+        guess = self._guess(step, healthy)
+        hz = self._horizon(step, idx, guess)
         try:
-            x = self._solve(plan, healthy, len(healthy), step.qd_nom[list(healthy)])
+            v = self._solve(hz, guess, step.dt)
         except SolverError as exc:
             self.fallbacks += 1
             self.last_failure = str(exc)
@@ -190,13 +171,19 @@ class MPCController(Controller):
             qd = self._greedy.command(step)
         else:
             self.solves += 1
-            self._plan, self._plan_joints = x, healthy
+            self._plan, self._plan_joints = v, healthy
             qd = np.zeros_like(step.qd_nom)
             # Solvers meet bounds to their tolerance: the move applied is put exactly inside step 0's limits.
-            qd[list(healthy)] = np.clip(x[: len(healthy)], plan.lbx[: len(healthy)], plan.ubx[: len(healthy)])
+            qd[idx] = np.clip(v[0], hz.lbv[0], hz.ubv[0])
         qd[list(step.fault.locked)] = 0.0
         self._lag = self._lag + step.dt * (step.J @ (step.qd_nom - qd))
         return qd
+
+    def _guess(self, step: StepState, healthy: tuple[int, ...]) -> np.ndarray | None:
+        """The previous plan shifted by one step (its last velocity held), or None after a fault or a failure."""
+        if self._plan is None or self._plan_joints != healthy or self._plan.shape[0] != self.horizon:
+            return None
+        return np.vstack([self._plan[1:], self._plan[-1:]])
 
     @staticmethod
     def _check_start(step: StepState, healthy: tuple[int, ...]) -> None:
@@ -215,25 +202,29 @@ class MPCController(Controller):
                 f"mpc: limits infeasible at the start (t = {step.t:g} s): joints {[j + 1 for j in joints]} "
                 f"(1-based) are outside their position limits", joints, lo[bad], hi[bad])
 
-    def _problem(self, step: StepState, healthy: tuple[int, ...]) -> _Plan:
-        """The QP of Eq. M1-M5 at this step, Jacobian frozen at the current configuration."""
-        N, dt, w = self.horizon, step.dt, self.weights
-        idx = list(healthy)
-        nh = len(idx)
+    def _jacobians(self, step: StepState, idx: list[int], guess: np.ndarray | None) -> np.ndarray:
+        """The healthy columns of the Jacobian at each stage, shape (N, m, n_H)."""
         J_H = step.J[:, idx]
+        if self.jacobian == "frozen" or guess is None or step.arm is None:
+            return np.broadcast_to(J_H, (self.horizon, *J_H.shape))
+        # Stage k at q_k = q + dt sum_{j<k} v_j along the shifted previous plan; stage 0 is the current one.
+        Q = np.repeat(step.q[None], self.horizon, axis=0)
+        Q[1:, idx] += step.dt * np.cumsum(guess[:-1], axis=0)
+        _, J = step.arm.pose_and_jacobian(Q[1:], rows="xyz")
+        rows = step.J.shape[0]
+        return np.concatenate([J_H[None], J[:, :rows][:, :, idx]])
+
+    def _horizon(self, step: StepState, idx: list[int], guess: np.ndarray | None) -> Horizon:
+        """The plan's data at this step (Eq. M2-M5)."""
+        N, dt, w = self.horizon, step.dt, self.weights
+        nh = len(idx)
         qd_nom_H = step.qd_nom[idx]
         target = step.J @ step.qd_nom + w.feedback * self._lag  # Eq. M2
-        # Objective (Eq. M2): sum_k w_v |J_H v_k - target|^2 + w_r |v_k - qd_nom_H|^2, times 2 for 1/2 x'Hx.
-        block = 2.0 * (w.velocity * J_H.T @ J_H + w.regularisation * np.eye(nh))
-        H = np.kron(np.eye(N), block)
-        g = np.tile(-2.0 * (w.velocity * J_H.T @ target + w.regularisation * qd_nom_H), N)
-        lbx, ubx, A, lba, uba = self._bounds(step, idx, N, dt)
-        return _Plan(H, g, A, lba, uba, lbx, ubx)
-
-    @staticmethod
-    def _bounds(step: StepState, idx: list[int], N: int, dt: float):
-        """Limits over the horizon (Eq. M3-M5): step 0 from ``step.limits``; later steps from the arm."""
-        nh = len(idx)
+        Js = self._jacobians(step, idx, guess)
+        # Eq. M2: stage k costs w_v |J_k v_k - target|^2 + w_r |v_k - qd_nom_H|^2, times 2 for 1/2 v'Hv + g'v.
+        JtJ = np.einsum("kmi,kmj->kij", Js, Js)
+        blocks = 2.0 * (w.velocity * 0.5 * (JtJ + JtJ.transpose(0, 2, 1)) + w.regularisation * np.eye(nh))
+        grads = -2.0 * (w.velocity * np.einsum("kmi,m->ki", Js, target) + w.regularisation * qd_nom_H)
         arm = step.arm
         inf = np.full(nh, np.inf)
 
@@ -243,80 +234,58 @@ class MPCController(Controller):
 
         qd_max, qdd_max = stored("qd_max", inf), stored("qdd_max", inf)
         q_min, q_max = stored("q_min", -inf), stored("q_max", inf)
-        lbx, ubx = np.tile(-qd_max, N), np.tile(qd_max, N)  # Eq. M3, velocity
+        lbv, ubv = np.tile(-qd_max, (N, 1)), np.tile(qd_max, (N, 1))  # Eq. M4, velocity
         if step.limits is not None:  # Eq. M3, step 0: velocity, acceleration, position and braking (ftqp.Limits)
             lb, ub = step.limits.bounds(step.qd_nom, idx)
-            lbx[:nh] = np.maximum(lbx[:nh], step.qd_nom[idx] + lb)
-            ubx[:nh] = np.minimum(ubx[:nh], step.qd_nom[idx] + ub)
-        eye = np.eye(nh)
-        # Eq. M4: acceleration, |v_k - v_{k-1}| <= qdd_max dt for k >= 1.
-        acc = np.zeros(((N - 1) * nh, N * nh))
-        for k in range(1, N):
-            acc[(k - 1) * nh:k * nh, (k - 1) * nh:(k + 1) * nh] = np.hstack([-eye, eye])
-        reach = np.tile(qdd_max * dt, N - 1)
-        # Eq. M4: position, q_min <= q + dt sum_{j<=k} v_j <= q_max for k >= 1.
-        pos = dt * np.kron(np.tril(np.ones((N, N))), eye)[nh:]
-        q = step.q[idx]
-        # Eq. M5: terminal braking. From v the joint stops within v^2/(2 qdd_max) + |v| dt/2 (limits.braking_speed),
-        # at most |v| c with c = qd_max/(2 qdd_max) + dt/2 since |v| <= qd_max: q_N + c v_{N-1} stays in range.
+            lbv[0] = np.maximum(lbv[0], qd_nom_H + lb)
+            ubv[0] = np.minimum(ubv[0], qd_nom_H + ub)
+        # Eq. M5: from v a joint stops within v^2/(2 qdd_max) + |v| dt/2 <= c |v| (limits.braking_speed).
         has_stop = np.isfinite(qd_max) & np.isfinite(qdd_max)
-        # Where a joint has no stop the row is unbounded; c stays nonzero so that A's pattern depends on N only.
-        c = np.divide(qd_max, 2.0 * qdd_max, out=np.zeros(nh), where=has_stop) + dt / 2
-        term = dt * np.kron(np.ones((1, N)), eye)
-        term[:, (N - 1) * nh:] += np.diag(c)
-        term_lo = np.where(has_stop, q_min - q, -np.inf)
-        term_hi = np.where(has_stop, q_max - q, np.inf)
-        A = np.vstack([acc, pos, term])
-        lba = np.concatenate([-reach, np.tile(q_min - q, N - 1), term_lo])
-        uba = np.concatenate([reach, np.tile(q_max - q, N - 1), term_hi])
-        return lbx, ubx, A, lba, uba
+        # Where a joint has no stop its row is unbounded; c stays nonzero so that A's pattern depends on N only.
+        brake = np.divide(qd_max, 2.0 * qdd_max, out=np.zeros(nh), where=has_stop) + dt / 2
+        q = step.q[idx]
+        return Horizon(blocks, grads, lbv, ubv, qdd_max * dt, q_min - q, q_max - q, brake, has_stop,
+                       step.qd_prev[idx].astype(float), dt)
 
-    def _solver(self, nx: int, A: np.ndarray):
-        """The conic solver for this shape, built on first use (the sparsity of A depends only on N and nh)."""
-        key = (nx, A.shape[0])
-        solver = self._solvers.get(key)
+    def _built(self, hz: Horizon):
+        """The layout and conic solver for this shape and these braking coefficients, built on first use."""
+        key = (hz.N, hz.nh, hz.dt, hz.brake.tobytes())
+        layout = self._layouts.get(key)
+        if layout is None:
+            layout = self._layouts[key] = LAYOUTS[self.layout](hz.N, hz.nh, hz.dt, hz.brake)
+        shape = (hz.N, hz.nh)
+        solver = self._solvers.get(shape)
         if solver is None:
             import casadi as ca
 
             from ..backends.base import silenced
 
-            pattern = ca.DM(A != 0).sparsity()
-            sp_a = ca.Sparsity(A.shape[0], A.shape[1], pattern.colind(), pattern.row())
-            with silenced(not self.verbose):
-                solver = ca.conic("ftqp_mpc", self.plugin, {"h": ca.Sparsity.dense(nx, nx), "a": sp_a},
-                                  _plugin_options(self.plugin, self.verbose))
-            self._solvers[key] = solver = (solver, sp_a, np.asarray(sp_a.row()), self._cols(sp_a))
-        return solver
+            structure = getattr(layout, "options", None)
+            try:
+                with silenced(not self.verbose):
+                    solver = ca.conic("ftqp_mpc", self.plugin, {"h": layout.sp_h, "a": layout.sp_a},
+                                      plugin_options(self.plugin, self.verbose, structure, self.options))
+            except RuntimeError as exc:
+                raise InputError(f"casadi:{self.plugin} rejects the mpc controller's options: "
+                                 f"{str(exc).strip().splitlines()[-1]}") from None
+            self._solvers[shape] = solver
+        return layout, solver
 
-    @staticmethod
-    def _cols(sp) -> np.ndarray:
-        colind = np.asarray(sp.colind())
-        return np.repeat(np.arange(colind.size - 1), np.diff(colind))
-
-    def _solve(self, plan: _Plan, healthy: tuple[int, ...], nh: int, start: np.ndarray) -> np.ndarray:
-        """Solve the plan, warm-started from the previous plan shifted by one step (else ``start`` at every step).
+    def _solve(self, hz: Horizon, guess: np.ndarray | None, dt: float) -> np.ndarray:
+        """The plan's velocities, shape (N, n_H), warm-started from ``guess`` (else the previous command held).
 
         Raises SolverError when the plugin fails or its answer is outside the bounds.
         """
-        import casadi as ca
-
         from ..backends.base import silenced
 
-        nx = plan.g.shape[0]
-        solver, sp_a, rows, cols = self._solver(nx, plan.A)
-        if self._plan is not None and self._plan_joints == healthy and self._plan.shape[0] == nx:
-            x0 = np.concatenate([self._plan[nh:], self._plan[-nh:]])
-        else:
-            x0 = np.tile(start, nx // nh)
-        x0 = np.clip(x0, plan.lbx, plan.ubx)
-        big = lambda v: np.clip(v, -_BIG, _BIG)  # noqa: E731
-        args = {"h": ca.DM(plan.H), "g": ca.DM(plan.g), "a": ca.DM(sp_a, plan.A[rows, cols]),
-                "lba": ca.DM(big(plan.lba)), "uba": ca.DM(big(plan.uba)), "lbx": ca.DM(big(plan.lbx)),
-                "ubx": ca.DM(big(plan.ubx)), "x0": ca.DM(x0)}
+        layout, solver = self._built(hz)
+        start = np.tile(hz.v_prev, (hz.N, 1)) if guess is None else guess
+        data = layout.data(hz, start)
         tic = time.perf_counter()
         try:
             with silenced(not self.verbose):
-                out = solver(**args)
+                out = solver(h=data.H, g=data.g, a=data.A, lba=data.lba, uba=data.uba, lbx=data.lbx,
+                             ubx=data.ubx, x0=data.x0)
         except RuntimeError as exc:
             raise SolverError(f"casadi:{self.plugin} failed on the mpc plan: {str(exc).splitlines()[0]}",
                               solver=self.plugin) from None
@@ -326,13 +295,11 @@ class MPCController(Controller):
         if not stats.get("success", False):
             raise SolverError(f"casadi:{self.plugin} reports {stats.get('return_status', 'failure')!r} on the mpc "
                               "plan", solver=self.plugin, status=str(stats.get("return_status", "")))
-        ax = plan.A @ x
-        excess = max(float(np.max(plan.lbx - x, initial=0)), float(np.max(x - plan.ubx, initial=0)),
-                     float(np.max(plan.lba - ax, initial=0)), float(np.max(ax - plan.uba, initial=0)))
-        if not np.all(np.isfinite(x)) or excess > FEASIBILITY_TOL:
+        excess = data.excess(x, layout.A_dense) if np.all(np.isfinite(x)) else np.inf
+        if excess > TOLERANCES.get(self.plugin, FEASIBILITY_TOL):
             raise SolverError(f"casadi:{self.plugin} returned a plan outside its bounds by {excess:.3g}",
                               solver=self.plugin, status="infeasible answer")
-        return x
+        return layout.velocities(x)
 
 
-__all__ = ["FEASIBILITY_TOL", "MPCController", "MPCWeights", "available_plugins"]
+__all__ = ["FEASIBILITY_TOL", "JACOBIANS", "MPCController", "MPCWeights", "available_plugins"]

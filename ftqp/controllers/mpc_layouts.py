@@ -1,0 +1,245 @@
+"""The mpc plan as a conic QP, in two layouts: dense (condensed) and staged (OCP structure) (docs/simulation.md).
+
+Both layouts state the same problem (Eq. M1-M5) from one :class:`Horizon`:
+
+- :class:`DenseLayout`: the states are eliminated and the variables are the
+  planned velocities ``(v_0, .., v_{N-1})``; any CasADi conic plugin solves it.
+- :class:`StagedLayout`: the variables are ordered ``[x_0 u_0 x_1 u_1 .. x_N]``
+  with the states ``x_k = (p_k, w_k)`` (position change ``p_k = q_k - q`` and
+  the velocity ``w_k = v_{k-1}`` commanded over the previous period) and the
+  controls ``u_k = v_k - v_{k-1}`` (velocity increments, ``qdd dt``); the
+  constraint rows are the dynamics ``x_{k+1} = A x_k + B u_k`` of every stage
+  followed by that stage's general rows, which is the form CasADi's hpipm
+  plugin takes (its options ``N``, ``nx``, ``nu``, ``ng``). Every limit is a
+  box on a state or a control except the terminal braking row. Sparse plugins
+  (OSQP) also run on it.
+
+A layout's constraint matrix depends only on ``(N, n_H, dt)`` and the braking
+coefficients, so it is built once per fault and kept; each step only fills the
+Hessian blocks, the gradient and the bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BIG = 1e8
+"""Stand-in for an infinite bound (rad/s, rad): some conic plugins reject inf."""
+
+
+@dataclass
+class Horizon:
+    """The plan's data at one step, shared by the layouts (docs/simulation.md, Eq. M2-M5).
+
+    Attributes
+    ----------
+    blocks : numpy.ndarray, shape (N, n_H, n_H)
+        Hessian of stage k's cost in ``v_k`` (the ``H`` of ``1/2 v'Hv + g'v``).
+    grads : numpy.ndarray, shape (N, n_H)
+        Gradient of stage k's cost in ``v_k``.
+    lbv, ubv : numpy.ndarray, shape (N, n_H)
+        Velocity bounds (rad/s): step 0 from ``ftqp.Limits`` (Eq. M3), the others ``+-qd_max`` (Eq. M4).
+    reach : numpy.ndarray, shape (n_H,)
+        ``qdd_max dt`` (rad/s), the largest velocity change per step after step 0 (Eq. M4).
+    lo, hi : numpy.ndarray, shape (n_H,)
+        Position range relative to the current configuration, ``q_min - q`` and ``q_max - q`` (rad).
+    brake : numpy.ndarray, shape (n_H,)
+        ``c = qd_max / (2 qdd_max) + dt/2`` (s), the terminal braking coefficient (Eq. M5).
+    has_stop : numpy.ndarray of bool, shape (n_H,)
+        Joints with finite velocity and acceleration limits (the others have no terminal row bound).
+    v_prev : numpy.ndarray, shape (n_H,)
+        The velocity commanded over the previous step (rad/s).
+    dt : float
+        Control period (s).
+    """
+
+    blocks: np.ndarray
+    grads: np.ndarray
+    lbv: np.ndarray
+    ubv: np.ndarray
+    reach: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    brake: np.ndarray
+    has_stop: np.ndarray
+    v_prev: np.ndarray
+    dt: float
+
+    @property
+    def N(self) -> int:
+        return self.grads.shape[0]
+
+    @property
+    def nh(self) -> int:
+        return self.grads.shape[1]
+
+
+@dataclass
+class ConicData:
+    """A QP ``min 1/2 x'Hx + g'x, lbx <= x <= ubx, lba <= A x <= uba`` as arrays, with its CasADi matrices."""
+
+    H: object
+    g: np.ndarray
+    A: object
+    lba: np.ndarray
+    uba: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    x0: np.ndarray
+
+    def excess(self, x: np.ndarray, A_dense: np.ndarray) -> float:
+        """Largest violation of a bound or a row by ``x`` (rad/s or rad)."""
+        ax = A_dense @ x
+        return max(float(np.max(self.lbx - x, initial=0)), float(np.max(x - self.ubx, initial=0)),
+                   float(np.max(self.lba - ax, initial=0)), float(np.max(ax - self.uba, initial=0)))
+
+
+def _finite(v: np.ndarray) -> np.ndarray:
+    return np.clip(v, -BIG, BIG)
+
+
+class _Layout:
+    """What both layouts share: the sparsity, the constant matrix values, the CasADi matrices."""
+
+    name = ""
+
+    def __init__(self, N: int, nh: int, A: np.ndarray, sp_h):
+        import casadi as ca
+
+        self.N, self.nh = N, nh
+        self.A_dense = A
+        a_cols, a_rows = np.nonzero(A.T)  # column-major order, as CasADi stores nonzeros
+        self.sp_a = ca.Sparsity.triplet(A.shape[0], A.shape[1], a_rows.tolist(), a_cols.tolist())
+        self.A = ca.DM(self.sp_a, A[a_rows, a_cols])
+        self.sp_h = sp_h
+
+    @property
+    def nx(self) -> int:
+        return self.A_dense.shape[1]
+
+    def _hessian(self, values: np.ndarray):
+        import casadi as ca
+
+        return ca.DM(self.sp_h, values)
+
+
+class DenseLayout(_Layout):
+    """Variables ``(v_0, .., v_{N-1})``; rows: acceleration, position, terminal braking (Eq. M3-M5)."""
+
+    name = "dense"
+
+    def __init__(self, N: int, nh: int, dt: float, brake: np.ndarray):
+        eye = np.eye(nh)
+        acc = np.zeros(((N - 1) * nh, N * nh))  # Eq. M4: v_k - v_{k-1}, k >= 1
+        for k in range(1, N):
+            acc[(k - 1) * nh:k * nh, (k - 1) * nh:(k + 1) * nh] = np.hstack([-eye, eye])
+        pos = dt * np.kron(np.tril(np.ones((N, N))), eye)[nh:]  # Eq. M4: q_{k+1} - q, k >= 1
+        term = dt * np.kron(np.ones((1, N)), eye)  # Eq. M5: q_N - q + c v_{N-1}
+        term[:, (N - 1) * nh:] += np.diag(brake)
+        import casadi as ca
+
+        super().__init__(N, nh, np.vstack([acc, pos, term]), ca.Sparsity.dense(N * nh, N * nh))
+
+    def data(self, hz: Horizon, guess: np.ndarray) -> ConicData:
+        N, nh = self.N, self.nh
+        H = np.zeros((N * nh, N * nh))
+        for k in range(N):
+            H[k * nh:(k + 1) * nh, k * nh:(k + 1) * nh] = hz.blocks[k]
+        term_lo = np.where(hz.has_stop, hz.lo, -np.inf)
+        term_hi = np.where(hz.has_stop, hz.hi, np.inf)
+        lba = np.concatenate([np.tile(-hz.reach, N - 1), np.tile(hz.lo, N - 1), term_lo])
+        uba = np.concatenate([np.tile(hz.reach, N - 1), np.tile(hz.hi, N - 1), term_hi])
+        lbx, ubx = hz.lbv.ravel(), hz.ubv.ravel()
+        return ConicData(self._hessian(H.ravel()), hz.grads.ravel(), self.A, _finite(lba), _finite(uba),
+                         _finite(lbx), _finite(ubx), np.clip(guess.ravel(), lbx, ubx))
+
+    def velocities(self, x: np.ndarray) -> np.ndarray:
+        return x.reshape(self.N, self.nh)
+
+
+class StagedLayout(_Layout):
+    """Variables ``[x_0 u_0 .. x_{N-1} u_{N-1} x_N]`` with ``x_k = (p_k, w_k)``, ``u_k = v_k - v_{k-1}``.
+
+    Dynamics: ``p_{k+1} = p_k + dt (w_k + u_k)``, ``w_{k+1} = w_k + u_k``. Boxes: ``x_0 = (0, v_prev)``;
+    ``u_0`` within step 0's bounds minus ``v_prev`` (Eq. M3); ``|u_k| <= qdd_max dt`` and
+    ``|w_{k+1}| <= qd_max`` for ``k >= 1``; ``p_k`` in range for ``k >= 2`` (Eq. M4). One general row
+    group, at stage N: ``p_N + c w_N`` in range (Eq. M5). The cost of ``v_k`` sits on ``w_{k+1}``.
+    """
+
+    name = "staged"
+
+    def __init__(self, N: int, nh: int, dt: float, brake: np.ndarray):
+        ns, stride = 2 * nh, 3 * nh
+        n = (N + 1) * ns + N * nh
+        A = np.zeros((N * ns + nh, n))
+        eye = np.eye(nh)
+        for k in range(N):
+            r, x, u, x1 = k * ns, k * stride, k * stride + ns, (k + 1) * stride
+            A[r:r + nh, x:x + nh] = eye  # p_k
+            A[r:r + nh, x + nh:x + ns] = dt * eye  # dt w_k
+            A[r:r + nh, u:u + nh] = dt * eye  # dt u_k
+            A[r:r + nh, x1:x1 + nh] = -eye  # -p_{k+1}
+            A[r + nh:r + ns, x + nh:x + ns] = eye  # w_k
+            A[r + nh:r + ns, u:u + nh] = eye  # u_k
+            A[r + nh:r + ns, x1 + nh:x1 + ns] = -eye  # -w_{k+1}
+        xN = N * stride
+        A[N * ns:, xN:xN + nh] = eye
+        A[N * ns:, xN + nh:xN + ns] = np.diag(brake)
+        # Hessian pattern: a dense block on each w_k, k = 1..N, in CasADi's column-major order (a symmetric
+        # block's values are then its row-major ravel).
+        import casadi as ca
+
+        cols, rows = np.divmod(np.arange(nh * nh), nh)
+        starts = np.arange(1, N + 1) * stride + nh
+        h_rows = (starts[:, None] + rows[None, :]).ravel()
+        h_cols = (starts[:, None] + cols[None, :]).ravel()
+        super().__init__(N, nh, A, ca.Sparsity.triplet(n, n, h_rows.tolist(), h_cols.tolist()))
+        self.options = {"N": N, "nx": [ns] * (N + 1), "nu": [nh] * N + [0], "ng": [0] * N + [nh]}
+        self._w = (np.arange(1, N + 1) * stride + nh)[:, None] + np.arange(nh)[None, :]  # index of w_k, k = 1..N
+
+    def data(self, hz: Horizon, guess: np.ndarray) -> ConicData:
+        N, nh, ns, stride = self.N, self.nh, 2 * self.nh, 3 * self.nh
+        lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
+        g = np.zeros(self.nx)
+        g[self._w] = hz.grads
+        box = lambda k: slice(k * stride, k * stride + nh)  # noqa: E731  p_k
+        vel = lambda k: slice(k * stride + nh, k * stride + ns)  # noqa: E731  w_k
+        ctl = lambda k: slice(k * stride + ns, (k + 1) * stride)  # noqa: E731  u_k
+        lbx[box(0)], ubx[box(0)] = 0.0, 0.0
+        lbx[vel(0)], ubx[vel(0)] = hz.v_prev, hz.v_prev
+        lbx[ctl(0)], ubx[ctl(0)] = hz.lbv[0] - hz.v_prev, hz.ubv[0] - hz.v_prev
+        for k in range(1, N + 1):
+            lbx[vel(k)], ubx[vel(k)] = hz.lbv[k - 1], hz.ubv[k - 1]
+            if k < N:
+                lbx[ctl(k)], ubx[ctl(k)] = -hz.reach, hz.reach
+            if k >= 2:
+                lbx[box(k)], ubx[box(k)] = hz.lo, hz.hi
+        lba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.lo, -np.inf)])
+        uba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.hi, np.inf)])
+        return ConicData(self._hessian(hz.blocks.ravel()), g, self.A, _finite(lba), _finite(uba),
+                         _finite(lbx), _finite(ubx), self._states(hz, guess))
+
+    def _states(self, hz: Horizon, v: np.ndarray) -> np.ndarray:
+        """The variables of the plan ``v`` (N, n_H): positions, previous velocities and increments."""
+        stride, nh = 3 * self.nh, self.nh
+        x = np.zeros(self.nx)
+        w = np.vstack([hz.v_prev, v])  # w_k = v_{k-1}
+        p = hz.dt * np.vstack([np.zeros(nh), np.cumsum(v, axis=0)])
+        for k in range(self.N + 1):
+            x[k * stride:k * stride + nh] = p[k]
+            x[k * stride + nh:k * stride + 2 * nh] = w[k]
+            if k < self.N:
+                x[k * stride + 2 * nh:(k + 1) * stride] = w[k + 1] - w[k]
+        return x
+
+    def velocities(self, x: np.ndarray) -> np.ndarray:
+        return x[self._w]
+
+
+LAYOUTS = {"dense": DenseLayout, "staged": StagedLayout}
+"""The layouts by name (``MPCController(layout=...)``)."""
+
+
+__all__ = ["BIG", "LAYOUTS", "ConicData", "DenseLayout", "Horizon", "StagedLayout"]
