@@ -96,6 +96,8 @@ class MPCController(Controller):
         :data:`FEASIBILITY_TOL`) and the greedy qp controller commanded instead; ``last_failure`` says why.
     solve_times : list of float
         Wall time of each conic solve (s), CasADi's interface included.
+    solve_cpu_times : list of float
+        Processor time of each conic solve (s): on a loaded machine, the part of the wall time spent solving.
     """
 
     horizon: int = 10
@@ -110,6 +112,7 @@ class MPCController(Controller):
     fallbacks: int = 0
     last_failure: str = ""
     solve_times: list[float] = field(default_factory=list)
+    solve_cpu_times: list[float] = field(default_factory=list)
     name = "mpc"
 
     def __post_init__(self) -> None:
@@ -136,7 +139,7 @@ class MPCController(Controller):
 
     def reset(self) -> None:
         self.solves, self.fallbacks, self.last_failure = 0, 0, ""
-        self.solve_times = []
+        self.solve_times, self.solve_cpu_times = [], []
         self._greedy.reset()
         self._plan: np.ndarray | None = None
         self._plan_joints: tuple[int, ...] = ()
@@ -150,7 +153,8 @@ class MPCController(Controller):
                 "mpc_fallbacks": self.fallbacks, "mpc_last_failure": self.last_failure,
                 "mpc_solve_ms_median": float(np.median(times)) if times.size else None,
                 "mpc_solve_ms_p95": float(np.percentile(times, 95)) if times.size else None,
-                "mpc_solve_ms_max": float(times.max()) if times.size else None}
+                "mpc_solve_ms_max": float(times.max()) if times.size else None,
+                "mpc_solve_cpu_ms_median": float(np.median(self.solve_cpu_times)) * 1e3 if times.size else None}
 
     def command(self, step: StepState) -> np.ndarray:
         healthy = tuple(step.fault.healthy)
@@ -281,7 +285,7 @@ class MPCController(Controller):
         layout, solver = self._built(hz)
         start = np.tile(hz.v_prev, (hz.N, 1)) if guess is None else guess
         data = layout.data(hz, start)
-        tic = time.perf_counter()
+        tic, cpu = time.perf_counter(), time.process_time()
         try:
             with silenced(not self.verbose):
                 out = solver(h=data.H, g=data.g, a=data.A, lba=data.lba, uba=data.uba, lbx=data.lbx,
@@ -290,6 +294,7 @@ class MPCController(Controller):
             raise SolverError(f"casadi:{self.plugin} failed on the mpc plan: {str(exc).splitlines()[0]}",
                               solver=self.plugin) from None
         self.solve_times.append(time.perf_counter() - tic)
+        self.solve_cpu_times.append(time.process_time() - cpu)
         stats = solver.stats()
         x = np.asarray(out["x"], dtype=float).ravel()
         if not stats.get("success", False):
