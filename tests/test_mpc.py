@@ -142,8 +142,12 @@ def _within_limits(step, v, tol=1e-7):
     assert np.all(np.abs(np.diff(v, axis=0)) <= arm.qdd_max[healthy] * dt + tol)
     q = step.q[healthy] + dt * np.cumsum(v, axis=0)
     assert np.all(q >= arm.q_min[healthy] - tol) and np.all(q <= arm.q_max[healthy] + tol)
-    c = arm.qd_max[healthy] / (2 * arm.qdd_max[healthy]) + dt / 2
-    stop = q[-1] + c * v[-1]
+    # From the plan's end, braking by qdd_max dt per step (brute force) stops inside the range.
+    stop, speed = q[-1].copy(), v[-1].copy()
+    step_down = arm.qdd_max[healthy] * dt
+    while np.any(speed != 0):
+        speed = np.sign(speed) * np.maximum(np.abs(speed) - step_down, 0.0)
+        stop += dt * speed
     assert np.all(stop <= arm.q_max[healthy] + tol) and np.all(stop >= arm.q_min[healthy] - tol)
 
 
@@ -174,17 +178,18 @@ def test_the_staged_layout_states_follow_its_dynamics():
     ctrl = MPCController(horizon=6, plugin="hpipm")
     ctrl._lag = np.zeros(3)
     hz = ctrl._horizon(step, list(step.fault.healthy), None)
-    layout = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake)
+    layout = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake.shape[0])
     v = np.random.default_rng(3).standard_normal((hz.N, hz.nh))
     data = layout.data(hz, v)
     np.testing.assert_allclose(layout.velocities(data.x0), v, atol=0)
-    dynamics = layout.A_dense[: hz.N * 2 * hz.nh] @ data.x0
+    A = data.A_sparse.toarray()
+    dynamics = A[: hz.N * 2 * hz.nh] @ data.x0
     np.testing.assert_allclose(dynamics, 0.0, atol=1e-12)
-    # The terminal row is q_N - q + c v_{N-1}.
-    term = layout.A_dense[hz.N * 2 * hz.nh:] @ data.x0
+    # The terminal rows are q_N - q + s_i v_{N-1}, one group per chord.
+    term = (A[hz.N * 2 * hz.nh:] @ data.x0).reshape(hz.brake.shape)
     np.testing.assert_allclose(term, hz.dt * v.sum(axis=0) + hz.brake * v[-1], atol=1e-12)
     # CasADi's matrices hold the same numbers as the dense ones.
-    np.testing.assert_array_equal(np.asarray(layout.A.full()), layout.A_dense)
+    np.testing.assert_array_equal(np.asarray(data.A.full()), A)
     H = np.asarray(data.H.full())
     w = layout._w
     np.testing.assert_array_equal(H[np.ix_(w[2], w[2])], hz.blocks[2])
@@ -256,3 +261,24 @@ def test_options_a_plugin_rejects_are_an_input_error():
     ctrl = MPCController(horizon=3, plugin="hpipm", options={"hpipm": {"no_such_option": 1}})
     with pytest.raises(InputError, match="casadi:hpipm rejects"):
         ctrl.command(_limited_step())
+
+
+def test_the_terminal_braking_rows_bound_the_braking_travel_from_above_and_closely():
+    step = _limited_step()
+    ctrl = MPCController(horizon=5)
+    ctrl._lag = np.zeros(3)
+    healthy = list(step.fault.healthy)
+    hz = ctrl._horizon(step, healthy, None)
+    arm, dt = step.arm, step.dt
+    for j, joint in enumerate(healthy):
+        a, vmax = arm.qdd_max[joint], arm.qd_max[joint]
+        for v in np.linspace(0.0, vmax, 97):
+            # The travel of braking by a dt per step from v, brute force (after the step at v itself).
+            travel, speed = v * dt, v
+            while speed > 0:
+                speed = max(speed - a * dt, 0.0)
+                travel += speed * dt
+            bound = np.max(hz.brake[:, j] * v + hz.margin[:, j])
+            assert travel <= bound + 1e-12
+            gap = (vmax / hz.brake.shape[0]) ** 2 / (8 * a) + a * dt**2 / 8 + v * dt
+            assert bound <= travel + gap + 1e-12

@@ -26,6 +26,9 @@ from .qp import QPController
 FEASIBILITY_TOL = 1e-7
 """Largest excess over a bound (rad/s or rad) accepted in a plan; a worse answer counts as a solver failure."""
 
+BRAKE_CHORDS = 6
+"""Terminal braking rows per joint: chords of the braking travel between 0 and qd_max (Eq. M5, docs/simulation.md)."""
+
 JACOBIANS = ("frozen", "plan")
 """Where the horizon's Jacobians are evaluated: at the current configuration for every stage (``"frozen"``), or
 stage k at the configuration the previous plan, shifted by one step, reaches at k (``"plan"``, docs/simulation.md)."""
@@ -243,20 +246,26 @@ class MPCController(Controller):
             lb, ub = step.limits.bounds(step.qd_nom, idx)
             lbv[0] = np.maximum(lbv[0], qd_nom_H + lb)
             ubv[0] = np.minimum(ubv[0], qd_nom_H + ub)
-        # Eq. M5: from v a joint stops within v^2/(2 qdd_max) + |v| dt/2 <= c |v| (limits.braking_speed).
+        # Eq. M5: braking from v by qdd_max dt per step travels at most T(v) = v^2/(2 a) + |v| dt/2 + a dt^2/8
+        # (a = qdd_max, limits.braking_speed). T is convex: its chords between the speeds 0, V/m, .., V (V = qd_max)
+        # lie above it, and q_N + s_i v <= q_max - b_i for every chord i keeps q_N + T(v) <= q_max.
+        reach = qdd_max * dt
         has_stop = np.isfinite(qd_max) & np.isfinite(qdd_max)
-        # Where a joint has no stop its row is unbounded; c stays nonzero so that A's pattern depends on N only.
-        brake = np.divide(qd_max, 2.0 * qdd_max, out=np.zeros(nh), where=has_stop) + dt / 2
+        a = np.where(has_stop, qdd_max, 1.0)
+        nodes = np.linspace(0.0, 1.0, BRAKE_CHORDS + 1)[:, None] * np.where(has_stop, qd_max, 0.0)
+        lo_v, hi_v = nodes[:-1], nodes[1:]
+        brake = (lo_v + hi_v) / (2 * a) + dt / 2  # s_i; kept finite where a joint has no stop (its rows are free)
+        margin = a * dt**2 / 8 - lo_v * hi_v / (2 * a)  # b_i = T(v_i) - s_i v_i
         q = step.q[idx]
-        return Horizon(blocks, grads, lbv, ubv, qdd_max * dt, q_min - q, q_max - q, brake, has_stop,
+        return Horizon(blocks, grads, lbv, ubv, reach, q_min - q, q_max - q, margin, brake, has_stop,
                        step.qd_prev[idx].astype(float), dt)
 
     def _built(self, hz: Horizon):
-        """The layout and conic solver for this shape and these braking coefficients, built on first use."""
-        key = (hz.N, hz.nh, hz.dt, hz.brake.tobytes())
+        """The layout and conic solver for this shape and period, built on first use."""
+        key = (hz.N, hz.nh, hz.dt)
         layout = self._layouts.get(key)
         if layout is None:
-            layout = self._layouts[key] = LAYOUTS[self.layout](hz.N, hz.nh, hz.dt, hz.brake)
+            layout = self._layouts[key] = LAYOUTS[self.layout](hz.N, hz.nh, hz.dt, BRAKE_CHORDS)
         shape = (hz.N, hz.nh)
         solver = self._solvers.get(shape)
         if solver is None:
@@ -300,11 +309,11 @@ class MPCController(Controller):
         if not stats.get("success", False):
             raise SolverError(f"casadi:{self.plugin} reports {stats.get('return_status', 'failure')!r} on the mpc "
                               "plan", solver=self.plugin, status=str(stats.get("return_status", "")))
-        excess = data.excess(x, layout.A_dense) if np.all(np.isfinite(x)) else np.inf
+        excess = data.excess(x) if np.all(np.isfinite(x)) else np.inf
         if excess > TOLERANCES.get(self.plugin, FEASIBILITY_TOL):
             raise SolverError(f"casadi:{self.plugin} returned a plan outside its bounds by {excess:.3g}",
                               solver=self.plugin, status="infeasible answer")
         return layout.velocities(x)
 
 
-__all__ = ["FEASIBILITY_TOL", "JACOBIANS", "MPCController", "MPCWeights", "available_plugins"]
+__all__ = ["BRAKE_CHORDS", "FEASIBILITY_TOL", "JACOBIANS", "MPCController", "MPCWeights", "available_plugins"]

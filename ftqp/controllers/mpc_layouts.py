@@ -11,12 +11,13 @@ Both layouts state the same problem (Eq. M1-M5) from one :class:`Horizon`:
   constraint rows are the dynamics ``x_{k+1} = A x_k + B u_k`` of every stage
   followed by that stage's general rows, which is the form CasADi's hpipm
   plugin takes (its options ``N``, ``nx``, ``nu``, ``ng``). Every limit is a
-  box on a state or a control except the terminal braking row. Sparse plugins
+  box on a state or a control except the terminal braking rows. Sparse plugins
   (OSQP) also run on it.
 
-A layout's constraint matrix depends only on ``(N, n_H, dt)`` and the braking
-coefficients, so it is built once per fault and kept; each step only fills the
-Hessian blocks, the gradient and the bounds.
+A layout's sparsity depends only on ``(N, n_H)`` and its constraint matrix only
+on ``dt`` and the braking coefficients, so it is built once per fault and kept;
+each step only fills the Hessian blocks, the gradient, the bounds and the
+``n_H`` braking coefficients.
 """
 
 from __future__ import annotations
@@ -45,8 +46,10 @@ class Horizon:
         ``qdd_max dt`` (rad/s), the largest velocity change per step after step 0 (Eq. M4).
     lo, hi : numpy.ndarray, shape (n_H,)
         Position range relative to the current configuration, ``q_min - q`` and ``q_max - q`` (rad).
-    brake : numpy.ndarray, shape (n_H,)
-        ``c = qd_max / (2 qdd_max) + dt/2`` (s), the terminal braking coefficient (Eq. M5).
+    margin : numpy.ndarray, shape (m, n_H)
+        ``b_i`` (rad), what terminal row i keeps free of the range (Eq. M5).
+    brake : numpy.ndarray, shape (m, n_H)
+        ``s_i`` (s), the slope of terminal row i: ``q_min + b_i <= q_N + s_i v_{N-1} <= q_max - b_i`` (Eq. M5).
     has_stop : numpy.ndarray of bool, shape (n_H,)
         Joints with finite velocity and acceleration limits (the others have no terminal row bound).
     v_prev : numpy.ndarray, shape (n_H,)
@@ -62,6 +65,7 @@ class Horizon:
     reach: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
+    margin: np.ndarray
     brake: np.ndarray
     has_stop: np.ndarray
     v_prev: np.ndarray
@@ -78,20 +82,24 @@ class Horizon:
 
 @dataclass
 class ConicData:
-    """A QP ``min 1/2 x'Hx + g'x, lbx <= x <= ubx, lba <= A x <= uba`` as arrays, with its CasADi matrices."""
+    """A QP ``min 1/2 x'Hx + g'x, lbx <= x <= ubx, lba <= A x <= uba``: CasADi's H and A, numpy's vectors.
+
+    ``A_sparse`` is A as a ``scipy.sparse.csc_matrix`` (the same numbers), to check an answer.
+    """
 
     H: object
     g: np.ndarray
     A: object
+    A_sparse: object
     lba: np.ndarray
     uba: np.ndarray
     lbx: np.ndarray
     ubx: np.ndarray
     x0: np.ndarray
 
-    def excess(self, x: np.ndarray, A_dense: np.ndarray) -> float:
+    def excess(self, x: np.ndarray) -> float:
         """Largest violation of a bound or a row by ``x`` (rad/s or rad)."""
-        ax = A_dense @ x
+        ax = self.A_sparse @ x
         return max(float(np.max(self.lbx - x, initial=0)), float(np.max(x - self.ubx, initial=0)),
                    float(np.max(self.lba - ax, initial=0)), float(np.max(ax - self.uba, initial=0)))
 
@@ -101,23 +109,47 @@ def _finite(v: np.ndarray) -> np.ndarray:
 
 
 class _Layout:
-    """What both layouts share: the sparsity, the constant matrix values, the CasADi matrices."""
+    """What both layouts share: the sparsity, the matrix values, the CasADi matrices.
+
+    ``A`` is built with a placeholder 1 where the terminal rows multiply ``v_{N-1}`` (rows ``brake_rows``,
+    columns ``brake_cols``, in the order of ``Horizon.brake.ravel()``); :meth:`matrices` writes the braking
+    slopes there (Eq. M5).
+    """
 
     name = ""
 
-    def __init__(self, N: int, nh: int, A: np.ndarray, sp_h):
+    def __init__(self, N: int, nh: int, A: np.ndarray, sp_h, brake_rows: np.ndarray, brake_cols: np.ndarray):
         import casadi as ca
+        from scipy import sparse
 
         self.N, self.nh = N, nh
-        self.A_dense = A
-        a_cols, a_rows = np.nonzero(A.T)  # column-major order, as CasADi stores nonzeros
-        self.sp_a = ca.Sparsity.triplet(A.shape[0], A.shape[1], a_rows.tolist(), a_cols.tolist())
-        self.A = ca.DM(self.sp_a, A[a_rows, a_cols])
+        csc = sparse.csc_matrix(A)
+        csc.sort_indices()  # CasADi's order: column by column, rows ascending
+        self._csc = csc
+        rows = csc.indices
+        cols = np.repeat(np.arange(csc.shape[1]), np.diff(csc.indptr))
+        self.sp_a = ca.Sparsity.triplet(A.shape[0], A.shape[1], rows.tolist(), cols.tolist())
+        position = {(int(r), int(c)): k for k, (r, c) in enumerate(zip(rows, cols, strict=True))}
+        self._brake = np.array([position[int(r), int(c)] for r, c in zip(brake_rows, brake_cols, strict=True)])
         self.sp_h = sp_h
 
     @property
     def nx(self) -> int:
-        return self.A_dense.shape[1]
+        return self._csc.shape[1]
+
+    def matrices(self, brake: np.ndarray):
+        """A with the braking slopes ``brake``: CasADi's and scipy's (kept while the slopes stay the same)."""
+        import casadi as ca
+        from scipy import sparse
+
+        key = brake.tobytes()
+        if getattr(self, "_key", None) != key:
+            values = self._csc.data.copy()
+            values[self._brake] = brake.ravel()
+            self._matrices = ca.DM(self.sp_a, values), sparse.csc_matrix(
+                (values, self._csc.indices, self._csc.indptr), shape=self._csc.shape)
+            self._key = key
+        return self._matrices
 
     def _hessian(self, values: np.ndarray):
         import casadi as ca
@@ -130,30 +162,33 @@ class DenseLayout(_Layout):
 
     name = "dense"
 
-    def __init__(self, N: int, nh: int, dt: float, brake: np.ndarray):
+    def __init__(self, N: int, nh: int, dt: float, chords: int):
         eye = np.eye(nh)
         acc = np.zeros(((N - 1) * nh, N * nh))  # Eq. M4: v_k - v_{k-1}, k >= 1
         for k in range(1, N):
             acc[(k - 1) * nh:k * nh, (k - 1) * nh:(k + 1) * nh] = np.hstack([-eye, eye])
         pos = dt * np.kron(np.tril(np.ones((N, N))), eye)[nh:]  # Eq. M4: q_{k+1} - q, k >= 1
-        term = dt * np.kron(np.ones((1, N)), eye)  # Eq. M5: q_N - q + c v_{N-1}
-        term[:, (N - 1) * nh:] += np.diag(brake)
+        term = dt * np.kron(np.ones((1, N)), eye)  # Eq. M5: q_N - q + s_i v_{N-1}, one row group per chord i
+        term[:, (N - 1) * nh:] += np.eye(nh)  # placeholder for s_i
         import casadi as ca
 
-        super().__init__(N, nh, np.vstack([acc, pos, term]), ca.Sparsity.dense(N * nh, N * nh))
+        A = np.vstack([acc, pos, *[term] * chords])
+        j = np.arange(chords * nh)
+        super().__init__(N, nh, A, ca.Sparsity.dense(N * nh, N * nh), A.shape[0] - chords * nh + j,
+                         (N - 1) * nh + j % nh)
 
     def data(self, hz: Horizon, guess: np.ndarray) -> ConicData:
         N, nh = self.N, self.nh
         H = np.zeros((N * nh, N * nh))
         for k in range(N):
             H[k * nh:(k + 1) * nh, k * nh:(k + 1) * nh] = hz.blocks[k]
-        term_lo = np.where(hz.has_stop, hz.lo, -np.inf)
-        term_hi = np.where(hz.has_stop, hz.hi, np.inf)
+        term_lo = np.where(hz.has_stop, hz.lo + hz.margin, -np.inf).ravel()
+        term_hi = np.where(hz.has_stop, hz.hi - hz.margin, np.inf).ravel()
         lba = np.concatenate([np.tile(-hz.reach, N - 1), np.tile(hz.lo, N - 1), term_lo])
         uba = np.concatenate([np.tile(hz.reach, N - 1), np.tile(hz.hi, N - 1), term_hi])
         lbx, ubx = hz.lbv.ravel(), hz.ubv.ravel()
-        return ConicData(self._hessian(H.ravel()), hz.grads.ravel(), self.A, _finite(lba), _finite(uba),
-                         _finite(lbx), _finite(ubx), np.clip(guess.ravel(), lbx, ubx))
+        return ConicData(self._hessian(H.ravel()), hz.grads.ravel(), *self.matrices(hz.brake), _finite(lba),
+                         _finite(uba), _finite(lbx), _finite(ubx), np.clip(guess.ravel(), lbx, ubx))
 
     def velocities(self, x: np.ndarray) -> np.ndarray:
         return x.reshape(self.N, self.nh)
@@ -165,15 +200,15 @@ class StagedLayout(_Layout):
     Dynamics: ``p_{k+1} = p_k + dt (w_k + u_k)``, ``w_{k+1} = w_k + u_k``. Boxes: ``x_0 = (0, v_prev)``;
     ``u_0`` within step 0's bounds minus ``v_prev`` (Eq. M3); ``|u_k| <= qdd_max dt`` and
     ``|w_{k+1}| <= qd_max`` for ``k >= 1``; ``p_k`` in range for ``k >= 2`` (Eq. M4). One general row
-    group, at stage N: ``p_N + c w_N`` in range (Eq. M5). The cost of ``v_k`` sits on ``w_{k+1}``.
+    group per braking chord, at stage N: ``p_N + s_i w_N`` in range (Eq. M5). The cost of ``v_k`` sits on ``w_{k+1}``.
     """
 
     name = "staged"
 
-    def __init__(self, N: int, nh: int, dt: float, brake: np.ndarray):
+    def __init__(self, N: int, nh: int, dt: float, chords: int):
         ns, stride = 2 * nh, 3 * nh
         n = (N + 1) * ns + N * nh
-        A = np.zeros((N * ns + nh, n))
+        A = np.zeros((N * ns + chords * nh, n))
         eye = np.eye(nh)
         for k in range(N):
             r, x, u, x1 = k * ns, k * stride, k * stride + ns, (k + 1) * stride
@@ -185,8 +220,10 @@ class StagedLayout(_Layout):
             A[r + nh:r + ns, u:u + nh] = eye  # u_k
             A[r + nh:r + ns, x1 + nh:x1 + ns] = -eye  # -w_{k+1}
         xN = N * stride
-        A[N * ns:, xN:xN + nh] = eye
-        A[N * ns:, xN + nh:xN + ns] = np.diag(brake)
+        for i in range(chords):  # Eq. M5: p_N + s_i w_N, one row group per chord i
+            r = N * ns + i * nh
+            A[r:r + nh, xN:xN + nh] = eye
+            A[r:r + nh, xN + nh:xN + ns] = eye  # placeholder for s_i
         # Hessian pattern: a dense block on each w_k, k = 1..N, in CasADi's column-major order (a symmetric
         # block's values are then its row-major ravel).
         import casadi as ca
@@ -195,8 +232,10 @@ class StagedLayout(_Layout):
         starts = np.arange(1, N + 1) * stride + nh
         h_rows = (starts[:, None] + rows[None, :]).ravel()
         h_cols = (starts[:, None] + cols[None, :]).ravel()
-        super().__init__(N, nh, A, ca.Sparsity.triplet(n, n, h_rows.tolist(), h_cols.tolist()))
-        self.options = {"N": N, "nx": [ns] * (N + 1), "nu": [nh] * N + [0], "ng": [0] * N + [nh]}
+        j = np.arange(chords * nh)
+        super().__init__(N, nh, A, ca.Sparsity.triplet(n, n, h_rows.tolist(), h_cols.tolist()), N * ns + j,
+                         xN + nh + j % nh)
+        self.options = {"N": N, "nx": [ns] * (N + 1), "nu": [nh] * N + [0], "ng": [0] * N + [chords * nh]}
         self._w = (np.arange(1, N + 1) * stride + nh)[:, None] + np.arange(nh)[None, :]  # index of w_k, k = 1..N
 
     def data(self, hz: Horizon, guess: np.ndarray) -> ConicData:
@@ -216,10 +255,10 @@ class StagedLayout(_Layout):
                 lbx[ctl(k)], ubx[ctl(k)] = -hz.reach, hz.reach
             if k >= 2:
                 lbx[box(k)], ubx[box(k)] = hz.lo, hz.hi
-        lba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.lo, -np.inf)])
-        uba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.hi, np.inf)])
-        return ConicData(self._hessian(hz.blocks.ravel()), g, self.A, _finite(lba), _finite(uba),
-                         _finite(lbx), _finite(ubx), self._states(hz, guess))
+        lba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.lo + hz.margin, -np.inf).ravel()])
+        uba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.hi - hz.margin, np.inf).ravel()])
+        return ConicData(self._hessian(hz.blocks.ravel()), g, *self.matrices(hz.brake), _finite(lba),
+                         _finite(uba), _finite(lbx), _finite(ubx), self._states(hz, guess))
 
     def _states(self, hz: Horizon, v: np.ndarray) -> np.ndarray:
         """The variables of the plan ``v`` (N, n_H): positions, previous velocities and increments."""
