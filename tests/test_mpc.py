@@ -57,18 +57,20 @@ def test_panda_limits_run_keeps_every_limit_and_beats_the_greedy_qp_position_err
     assert mpc.metrics.rms_position_error <= qp.metrics.rms_position_error
 
 
-def test_a_failed_plan_falls_back_to_the_greedy_qp_and_is_counted():
+def test_a_plan_without_room_to_brake_leaves_out_the_terminal_rows_and_is_counted():
     arm = ftqp.models.panda()
     q = np.array(scenarios.PANDA_READY)
     q[0] = arm.q_max[0] - 0.01
     qd = np.zeros(7)
-    qd[0] = 1.0  # too fast towards the limit for the terminal braking bound at N = 1: the plan is infeasible
+    qd[0] = 1.0  # too fast towards the limit for the terminal braking rows at N = 1: that plan is infeasible
     step = _step(arm, q, qd, (1,), qd_prev=qd)
     ctrl = MPCController(horizon=1)
     out = ctrl.command(step)
-    assert ctrl.fallbacks == 1 and ctrl.solves == 0 and ctrl.last_failure
-    assert ctrl.extra()["mpc_fallbacks"] == 1
-    np.testing.assert_allclose(out, QPController().command(step), atol=1e-9)
+    assert (ctrl.relaxed, ctrl.solves, ctrl.fallbacks) == (1, 1, 0)
+    assert ctrl.extra()["mpc_relaxed"] == 1 and len(ctrl.solve_times) == 1
+    healthy = list(step.fault.healthy)
+    lb, ub = step.limits.bounds(qd, healthy)
+    assert np.all(out[healthy] >= qd[healthy] + lb) and np.all(out[healthy] <= qd[healthy] + ub)
 
 
 def test_a_copy_evaluates_without_touching_the_original():
@@ -270,8 +272,12 @@ def test_the_terminal_braking_rows_bound_the_braking_travel_from_above_and_close
     healthy = list(step.fault.healthy)
     hz = ctrl._horizon(step, healthy, None)
     arm, dt = step.arm, step.dt
+    lb, ub = step.limits.bounds(step.qd_nom, healthy)
     for j, joint in enumerate(healthy):
-        a, vmax = arm.qdd_max[joint], arm.qd_max[joint]
+        a = arm.qdd_max[joint]
+        # The fastest the plan can be at its last step: step 0's bound, then N - 1 acceleration steps.
+        first = max(abs(step.qd_nom[joint] + lb[j]), abs(step.qd_nom[joint] + ub[j]), 0.0)
+        vmax = min(arm.qd_max[joint], first + 4 * a * dt)
         for v in np.linspace(0.0, vmax, 97):
             # The travel of braking by a dt per step from v, brute force (after the step at v itself).
             travel, speed = v * dt, v

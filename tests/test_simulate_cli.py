@@ -183,9 +183,10 @@ def test_progress_bar_follows_tqdms_disable_none(capsys):
 
 def test_mpc_on_panda_limits_writes_metrics_without_violations(tmp_path, capsys):
     out = tmp_path / "mpc"
-    assert main(["simulate", "--scenario", "panda-limits", "--controller", "mpc", "--horizon", "4", "--no-plots",
+    # The command, at its defaults (N = 10, qpOASES), without the plots and the CSV.
+    assert main(["simulate", "--scenario", "panda-limits", "--controller", "mpc", "--no-plots",
                  "--no-csv", "--out", str(out)]) == 0
-    assert "mpc: horizon 4, casadi:qpoases" in capsys.readouterr().out
+    assert "mpc: horizon 10, casadi:qpoases" in capsys.readouterr().out
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["controller"] == "mpc" and metrics["limit_violations"] == 0
     qp = run_scenario(scenarios.get_scenario("panda-limits"), "qp", progress=False).metrics
@@ -195,6 +196,7 @@ def test_mpc_on_panda_limits_writes_metrics_without_violations(tmp_path, capsys)
 @pytest.mark.parametrize(("options", "message"), [
     (["--controller", "mpc", "--horizon", "0"], "horizon must be a positive"),
     (["--controller", "mpc", "--solver", "acados"], "available here: qpoases"),
+    (["--controller", "mpc", "--solver", "casadi:hpipm", "--horizon", "-2"], "horizon must be a positive"),
     (["--controller", "qp", "--horizon", "5"], "--horizon is an option of --controller mpc"),
 ])
 def test_bad_mpc_options_are_one_line_and_write_nothing(options, message, tmp_path, capsys):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,7 +27,7 @@ FEASIBILITY_TOL = 1e-7
 """Largest excess over a bound (rad/s or rad) accepted in a plan; a worse answer counts as a solver failure."""
 
 BRAKE_CHORDS = 6
-"""Terminal braking rows per joint: chords of the braking travel between 0 and qd_max (Eq. M5, docs/simulation.md)."""
+"""Terminal braking rows per joint: chords of the braking travel up to the plan's fastest final speed (Eq. M5)."""
 
 JACOBIANS = ("frozen", "plan")
 """Where the horizon's Jacobians are evaluated: at the current configuration for every stage (``"frozen"``), or
@@ -94,6 +94,9 @@ class MPCController(Controller):
     ----------
     solves : int
         Steps commanded by the plan.
+    relaxed : int
+        Steps whose plan had to leave out the terminal braking rows (M5), without which it was feasible (step 0
+        keeps ``ftqp.Limits``' braking either way).
     fallbacks : int
         Steps on which the plan failed (solver failure, or an answer outside the bounds by more than
         :data:`FEASIBILITY_TOL`) and the greedy qp controller commanded instead; ``last_failure`` says why.
@@ -112,6 +115,7 @@ class MPCController(Controller):
     fallback_solver: str = "daqp"
     verbose: bool = False
     solves: int = 0
+    relaxed: int = 0
     fallbacks: int = 0
     last_failure: str = ""
     solve_times: list[float] = field(default_factory=list)
@@ -141,7 +145,7 @@ class MPCController(Controller):
         return clone
 
     def reset(self) -> None:
-        self.solves, self.fallbacks, self.last_failure = 0, 0, ""
+        self.solves, self.relaxed, self.fallbacks, self.last_failure = 0, 0, 0, ""
         self.solve_times, self.solve_cpu_times = [], []
         self._greedy.reset()
         self._plan: np.ndarray | None = None
@@ -152,7 +156,7 @@ class MPCController(Controller):
     def extra(self) -> dict:
         times = np.asarray(self.solve_times) * 1e3
         return {"mpc_horizon": self.horizon, "mpc_plugin": self.plugin, "mpc_layout": self.layout,
-                "mpc_jacobian": self.jacobian, "mpc_solves": self.solves,
+                "mpc_jacobian": self.jacobian, "mpc_solves": self.solves, "mpc_relaxed": self.relaxed,
                 "mpc_fallbacks": self.fallbacks, "mpc_last_failure": self.last_failure,
                 "mpc_solve_ms_median": float(np.median(times)) if times.size else None,
                 "mpc_solve_ms_p95": float(np.percentile(times, 95)) if times.size else None,
@@ -169,8 +173,17 @@ class MPCController(Controller):
         idx = list(healthy)
         guess = self._guess(step, healthy)
         hz = self._horizon(step, idx, guess)
+        timed = len(self.solve_times)
         try:
-            v = self._solve(hz, guess, step.dt)
+            try:
+                v = self._solve(hz, guess)
+            except SolverError:
+                if not hz.has_stop.any():
+                    raise
+                # The braking rows (M5) are sufficient, not necessary: near the edge of what ftqp.Limits lets
+                # step 0 do they can leave no plan. Without them the plan still keeps (M3)-(M4).
+                v = self._solve(replace(hz, has_stop=np.zeros_like(hz.has_stop)), guess)
+                self.relaxed += 1
         except SolverError as exc:
             self.fallbacks += 1
             self.last_failure = str(exc)
@@ -182,6 +195,9 @@ class MPCController(Controller):
             qd = np.zeros_like(step.qd_nom)
             # Solvers meet bounds to their tolerance: the move applied is put exactly inside step 0's limits.
             qd[idx] = np.clip(v[0], hz.lbv[0], hz.ubv[0])
+        if len(self.solve_times) > timed + 1:  # one entry per step: a retry's time adds to the first try's
+            self.solve_times[timed:] = [sum(self.solve_times[timed:])]
+            self.solve_cpu_times[timed:] = [sum(self.solve_cpu_times[timed:])]
         qd[list(step.fault.locked)] = 0.0
         self._lag = self._lag + step.dt * (step.J @ (step.qd_nom - qd))
         return qd
@@ -247,12 +263,15 @@ class MPCController(Controller):
             lbv[0] = np.maximum(lbv[0], qd_nom_H + lb)
             ubv[0] = np.minimum(ubv[0], qd_nom_H + ub)
         # Eq. M5: braking from v by qdd_max dt per step travels at most T(v) = v^2/(2 a) + |v| dt/2 + a dt^2/8
-        # (a = qdd_max, limits.braking_speed). T is convex: its chords between the speeds 0, V/m, .., V (V = qd_max)
-        # lie above it, and q_N + s_i v <= q_max - b_i for every chord i keeps q_N + T(v) <= q_max.
+        # (a = qdd_max, limits.braking_speed). T is convex: its chords between the speeds 0, V/m, .., V lie above
+        # it, and q_N + s_i v <= q_max - b_i for every chord i keeps q_N + T(v) <= q_max while |v| <= V. V is
+        # the fastest the plan can go at its last step: step 0's bound plus N - 1 acceleration steps, <= qd_max.
         reach = qdd_max * dt
-        has_stop = np.isfinite(qd_max) & np.isfinite(qdd_max)
+        gain = (N - 1) * reach if N > 1 else np.zeros(nh)  # no inf * 0 without acceleration limits
+        fastest = np.minimum(np.maximum(np.abs(lbv[0]), np.abs(ubv[0])) + gain, qd_max)
+        has_stop = np.isfinite(fastest) & np.isfinite(qdd_max)
         a = np.where(has_stop, qdd_max, 1.0)
-        nodes = np.linspace(0.0, 1.0, BRAKE_CHORDS + 1)[:, None] * np.where(has_stop, qd_max, 0.0)
+        nodes = np.linspace(0.0, 1.0, BRAKE_CHORDS + 1)[:, None] * np.where(has_stop, fastest, 0.0)
         lo_v, hi_v = nodes[:-1], nodes[1:]
         brake = (lo_v + hi_v) / (2 * a) + dt / 2  # s_i; kept finite where a joint has no stop (its rows are free)
         margin = a * dt**2 / 8 - lo_v * hi_v / (2 * a)  # b_i = T(v_i) - s_i v_i
@@ -284,7 +303,7 @@ class MPCController(Controller):
             self._solvers[shape] = solver
         return layout, solver
 
-    def _solve(self, hz: Horizon, guess: np.ndarray | None, dt: float) -> np.ndarray:
+    def _solve(self, hz: Horizon, guess: np.ndarray | None) -> np.ndarray:
         """The plan's velocities, shape (N, n_H), warm-started from ``guess`` (else the previous command held).
 
         Raises SolverError when the plugin fails or its answer is outside the bounds.
