@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ftqp
-from ftqp.controllers import MPCController, QPController, make_controller
+from ftqp.controllers import MPCController, make_controller
 from ftqp.controllers.base import StepState
 from ftqp.errors import InfeasibleBoundsError, InputError, UnknownNameError
 from ftqp.simulation import scenarios, simulate
@@ -288,3 +288,29 @@ def test_the_terminal_braking_rows_bound_the_braking_travel_from_above_and_close
             assert travel <= bound + 1e-12
             gap = (vmax / hz.brake.shape[0]) ** 2 / (8 * a) + a * dt**2 / 8 + v * dt
             assert bound <= travel + gap + 1e-12
+
+
+def test_the_docs_mpc_table_is_rendered_from_the_committed_run():
+    from benchmarks import mpc_panda
+
+    rows = json.loads((mpc_panda.ROOT / "docs" / "runs" / "mpc-panda.json").read_text())
+    text = mpc_panda.DOC.read_text()
+    assert mpc_panda.render(text, rows) == text
+    assert set(rows) == {label for label, _, _ in mpc_panda.RUNS}
+    # What the docs and the README say of these runs.
+    assert all(r["limit_violations"] == 0 for r in rows.values())
+    mpc = rows["mpc qpoases N=10 (default)"]
+    assert mpc["rms_position_error_mm"] <= rows["greedy qp"]["rms_position_error_mm"]
+
+
+def test_the_readme_quotes_the_committed_mpc_run():
+    from benchmarks import mpc_panda
+
+    rows = json.loads((mpc_panda.ROOT / "docs" / "runs" / "mpc-panda.json").read_text())
+    text = (mpc_panda.ROOT / "README.md").read_text()
+    mpc, qp = rows["mpc qpoases N=10 (default)"], rows["greedy qp"]
+    assert f"RMS position error of {mpc['rms_position_error_mm']:.2f} mm against the greedy qp's " \
+           f"{qp['rms_position_error_mm']:.2f} mm" in text
+    assert f"`--feedback 20`: {rows['greedy qp, feedback 20']['rms_position_error_mm']:.2f} mm" in text
+    assert f"from {mpc['max_position_error_mm']:.2f} to {rows['mpc hpipm N=150']['max_position_error_mm']:.2f} mm" \
+        in text

@@ -178,6 +178,9 @@ def _summary(res, scenario: str) -> str:
         x = res.extra
         lines.append(f"  mpc: horizon {x['mpc_horizon']}, casadi:{x['mpc_plugin']}, solve "
                      f"{x['mpc_solve_ms_median'] or 0:.3g} ms median, {x['mpc_solve_ms_p95'] or 0:.3g} ms p95")
+    if res.extra.get("mpc_relaxed"):
+        lines.append(f"  note: on {res.extra['mpc_relaxed']} steps the mpc plan left out its terminal braking rows "
+                     "(infeasible with them; step 0 kept the braking limit)")
     if res.extra.get("mpc_fallbacks"):
         lines.append(f"  warning: the mpc plan failed on {res.extra['mpc_fallbacks']} steps (last: "
                      f"{res.extra['mpc_last_failure']}); the greedy qp controller commanded those steps")
