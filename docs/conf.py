@@ -73,7 +73,8 @@ myst_heading_anchors = 3
 
 html_theme = "furo"
 html_title = f"ftqp {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["math.css"]
 
 sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
