@@ -176,8 +176,9 @@ def write_report(data: dict, out: Path) -> None:
     lines += ["", "## Per scenario", "", "Integrated velocity error (mm) / time to recover (ms).", ""]
     lines += _table(["scenario", "limit-bound", *cols], _scenario_rows(data, cols))
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
-    lines += ["", "Rerun: `python -m benchmarks.controllers` (add `--quick` for 4 scenarios, `--all-plugins` for "
-              "the second plugin at N = 50 and 150 on every scenario).", ""]
+    lines += ["", "Rerun: `python -m benchmarks.controllers` (`--quick`: 4 scenarios; `--all-plugins`: also OSQP "
+              "on the staged layout at N = 50 and 150 on every fourth scenario, slow; `--report-only`: this "
+              "report again from results.json).", ""]
     (out / "REPORT.md").write_text("\n".join(lines))
 
 
