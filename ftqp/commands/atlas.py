@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 
 from .. import models
 from ..atlas.measures import MEASURES
@@ -76,11 +78,14 @@ def _compute(args) -> int:
 
     if args.out is None or args.samples is None:
         raise InputError("give --samples N and --out STORE (or `ftqp atlas show STORE`)")
+    _check_run_options(args)
     arm = _arm(args)
     qd_max = None
     if args.qd_max is not None:
         if len(args.qd_max) not in (1, arm.n):
             raise InputError(f"--qd-max needs 1 or {arm.n} numbers, got {len(args.qd_max)}")
+        if not all(math.isfinite(v) and v > 0 for v in args.qd_max):
+            raise InputError(f"--qd-max must be positive, finite rad/s, got {args.qd_max}")
         qd_max = tuple(args.qd_max) * (arm.n if len(args.qd_max) == 1 else 1)
     try:
         run = _run(arm, args, qd_max)
@@ -93,6 +98,29 @@ def _compute(args) -> int:
     print(f"{run.path}: {run.configurations} configurations, {run.chunks} chunks, {run.computed} computed now"
           + (f" in {run.seconds:.1f} s ({rate:,.0f} configurations/s)" if run.computed else " (already complete)"))
     return 0
+
+
+def _check_run_options(args) -> None:
+    """Refuse the scheduler options Dask would reject with a traceback, before any store is written."""
+    from ..errors import InputError
+
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise InputError(f"--chunk-size must be at least 1, got {args.chunk_size}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise InputError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
+
+
+def _plots_dir(text: str) -> Path:
+    from ..errors import InputError
+
+    path = Path(text)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--plots {text}: cannot write there ({exc.strerror or exc})") from None
+    return path
 
 
 def _missing(out) -> str:
@@ -112,7 +140,8 @@ def _run(arm, args, qd_max):
 
     return run_atlas(
         arm, args.out, args.samples, sampler=args.sampler, seed=args.seed,
-        chunk_size=args.chunk_size or DEFAULT_CHUNK, scheduler=args.scheduler, workers=args.workers,
+        chunk_size=DEFAULT_CHUNK if args.chunk_size is None else args.chunk_size,
+        scheduler=args.scheduler, workers=args.workers,
         overwrite=args.overwrite, progress=False if args.no_progress else None, timeout=args.timeout,
         rows=_rows(args.rows), frame=args.frame, max_faults=args.faults, measures=tuple(args.measures),
         direction=None if args.direction is None else tuple(args.direction), speed=args.speed, qd_max=qd_max,
@@ -126,11 +155,14 @@ def _show(args) -> int:
 
     if args.store is None:
         raise InputError("usage: ftqp atlas show STORE")
+    if not all(math.isfinite(t) for t in args.thresholds):
+        raise InputError(f"--thresholds must be finite numbers, got {args.thresholds}")
     atlas = open_atlas(args.store)
+    plots_dir = _plots_dir(args.plots) if args.plots else None
     meta = atlas.meta
     name, configs, table = fault_table(atlas, args.thresholds)
     fractions = worst_fractions(atlas, args.thresholds)
-    plots = [str(p) for p in plot_atlas(atlas, args.plots)] if args.plots else []
+    plots = [str(p) for p in plot_atlas(atlas, plots_dir)] if plots_dir else []
     if args.json:
         print(json.dumps({
             "store": str(atlas.path), "arm": meta["arm"]["name"], "configurations": configs,
