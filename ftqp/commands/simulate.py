@@ -21,9 +21,9 @@ def _vector3(text: str) -> np.ndarray:
     try:
         values = [float(v) for v in text.replace(" ", "").split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,Z in metres, got {text!r}") from None
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,Z in metres, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z in metres, got {text!r}") from None
+    if len(values) != 3 or not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z in metres, got {text!r}")
     return np.array(values)
 
 
