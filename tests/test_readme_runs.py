@@ -33,3 +33,33 @@ def test_the_ur5_simulate_run_prints_the_jump_and_velocity_error_the_readme_quot
     assert metrics["max_jump_norm"] < jump <= 1e-15  # rounding noise: the closed form has no jump here
     assert f"{metrics['max_velocity_error']:.1e}" == f"{error:.1e}"
     assert metrics["limit_violations"] == 0
+
+
+def test_the_planar_atlas_command_gives_the_workspace_numbers_the_readme_quotes(tmp_path):
+    pytest.importorskip("dask")
+    pytest.importorskip("zarr")
+    pytest.importorskip("pyarrow")
+    import numpy as np
+
+    from ftqp.atlas import open_atlas
+
+    prose = _paragraph("The map colours each cell")
+    numbers = re.search(r"a ring ([\d.]+)-([\d.]+) m from its base \(up to ([\d.]+), against the bound "
+                        r"sqrt\(3/5\) = ([\d.]+)\); within ([\d.]+) m of its base the best configuration keeps "
+                        r"([\d.]+) at most, and beyond ([\d.]+) m ([\d.]+):", prose)
+    ring_in, ring_out, peak, bound, base, at_base, far, beyond = map(float, numbers.groups())
+    command = next(line for line in re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S)[1].splitlines()
+                   if line.startswith("ftqp atlas paper_planar5"))
+    argv = shlex.split(command)[1:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "planar5.zarr")
+    assert main([*argv, "--no-progress"]) == 0
+    atlas = open_atlas(tmp_path / "planar5.zarr")
+    single = [f for f, S in enumerate(atlas.fault_sets) if len(S) == 1]
+    worst = np.asarray(atlas.group["relative_manipulability"][:])[:, single].min(axis=1)
+    r = np.hypot(*np.asarray(atlas.group["position"][:])[:, :2].T)
+    # A cell's colour is the best worst case of the configurations in it: the maxima below are the map's.
+    assert round(worst.max(), 2) == peak and ring_in <= r[worst.argmax()] <= ring_out
+    assert round(np.sqrt(3 / 5), 2) == bound
+    assert round(worst[r < base].max(), 2) == at_base
+    assert round(worst[r > far].max(), 2) == beyond
+    assert worst[(r >= ring_in) & (r <= ring_out)].max() > max(worst[r < base].max(), worst[r > far].max())
