@@ -63,3 +63,24 @@ def test_the_planar_atlas_command_gives_the_workspace_numbers_the_readme_quotes(
     assert round(worst[r < base].max(), 2) == at_base
     assert round(worst[r > far].max(), 2) == beyond
     assert worst[(r >= ring_in) & (r <= ring_out)].max() > max(worst[r < base].max(), worst[r > far].max())
+
+
+def test_the_optima_the_readme_quotes_for_the_panda_in_3d_and_the_elbows_of_iiwa7_and_pa10():
+    """The 6-D Panda optimum is tests/test_atlas_optimum.py's; here the 3-D one and the elbow claim."""
+    import numpy as np
+
+    import ftqp
+    from ftqp import models
+    from ftqp.atlas.optimum import optimal_configuration
+
+    prose = _paragraph("A chunk of 32768 Panda configurations")
+    in_3d = float(re.search(r"and ([\d.]+) in 3-D; the iiwa7 and PA-10 tolerate no elbow fault in 6-D", prose).group(1))
+    res = optimal_configuration(models.panda(), rows="xyz", samples=4096, refine=3, seed=0, starts=64, iterations=300)
+    assert round(res.worst, 4) == in_3d and res.stationarity < 1e-6
+    J = models.panda().jacobian(res.q, rows="xyz")
+    assert min(ftqp.relative_manipulability(J, [k]) for k in range(7)) == pytest.approx(res.worst, rel=1e-12)
+    rng = np.random.default_rng(0)
+    for name in ("iiwa7", "pa10"):
+        arm = models.get(name)
+        J = arm.jacobian(rng.uniform(arm.q_min, arm.q_max, (500, arm.n)))
+        assert max(ftqp.relative_manipulability(Jk, [3]) for Jk in J) < 1e-10, name  # joint 4, the elbow
