@@ -56,3 +56,26 @@ def test_readme_quotes_every_target_of_the_committed_benchmark_report():
     text = README.read_text()
     for row in rows:
         assert row in text, row
+
+
+def test_readme_quotes_the_committed_report_s_problem_counts_and_shifted_geometric_means():
+    report = (README.parent / "benchmarks" / "results" / "REPORT.md").read_text()
+    text = " ".join(README.read_text().split())
+    cold = report.split("### default, cold start", 1)[1].split("\n### ", 1)[0]
+    rows = [line.split("|")[1:-1] for line in cold.splitlines() if line.startswith("| ") and "solver" not in line]
+    shgeom = {cells[0].strip(): float(cells[3]) for cells in rows}
+    problems = {int(cells[1]) for cells in rows}
+    success = {float(cells[2]) for cells in rows}
+    quoted = re.search(r"DAQP is the fastest \(shifted geometric mean ([\d.]+)\), then quadprog \(([\d.]+)\), "
+                       r"PIQP \(([\d.]+)\), OSQP \(([\d.]+)\), Clarabel \(([\d.]+)\) and casadi:qpoases \(([\d.]+)\)",
+                       text)
+    names = ["daqp", "quadprog", "piqp", "osqp", "clarabel", "casadi:qpoases"]
+    assert [round(shgeom[n], 1) for n in names] == [float(v) for v in quoted.groups()]
+    assert sorted(shgeom, key=shgeom.get) == names
+    total = int(re.search(r"compares every backend of `ftqp.solvers\(\)` on (\d+) fault-recovery", text).group(1))
+    assert problems == {total}
+    near = re.search(r"every backend succeeds on all (\d+) problems of the families without the near-singular one, "
+                     r"and on (\d+) of the (\d+) near-singular ones", text)
+    rest, ok, singular = map(int, near.groups())
+    assert f"| near_singular | {singular} |" in report and rest + singular == total
+    assert success == {round(100 * (rest + ok) / total, 1)}
