@@ -18,3 +18,33 @@ def test_simulate_refuses_a_non_finite_start_or_goal_by_its_option_name(option, 
     assert err == (f"ftqp simulate: error: argument {option}: "
                    f"expected three finite numbers X,Y,Z in metres, got {value!r}")
     assert not out.exists()
+
+
+MAP = ["--lock", "3", "--q", "10,20,30,40,50,60,70", "--qd", "0.1,0.1,0.1,0.1,0.1,0.1,0.1"]
+
+
+def test_map_refuses_empty_rows_instead_of_taking_the_default(capsys):
+    assert main(["map", "gen3_dh", *MAP, "--rows", ""]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("ftqp map: error: unknown row set ''; use one of") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("command", [["map", "urdf:", "--tip", "tool0", *MAP],
+                                     ["bench", "--quick", "--arm", "urdf:", "--tip", "tool0"]])
+def test_an_empty_urdf_path_is_named_as_such(command, tmp_path, capsys):
+    pytest.importorskip("pinocchio")
+    out = ["--out", str(tmp_path / "bench")] if command[0] == "bench" else []
+    assert main([*command, *out]) == 1
+    err = capsys.readouterr().err
+    assert err == f"ftqp {command[0]}: error: URDF path is empty: give a URDF file's path or its XML text\n"
+    assert not (tmp_path / "bench").exists()
+
+
+def test_from_urdf_refuses_an_empty_path_with_a_model_error():
+    pytest.importorskip("pinocchio")
+    from ftqp import models
+    from ftqp.errors import ModelError
+
+    for source in ("", "   "):
+        with pytest.raises(ModelError, match="URDF path is empty"):
+            models.from_urdf(source, tip="tool0")

@@ -51,6 +51,8 @@ class _UrdfJoint:
 def _read(source) -> tuple[str, str]:
     """The URDF text and a label for messages, from a path or a URDF string."""
     if isinstance(source, os.PathLike) or (isinstance(source, str) and not source.lstrip().startswith("<")):
+        if not os.fspath(source).strip():
+            raise ModelError("URDF path is empty: give a URDF file's path or its XML text")
         path = Path(source)
         if not path.is_file():
             raise ModelError(f"URDF file not found: {path}")

@@ -94,7 +94,7 @@ def _state(arm, args) -> tuple[np.ndarray, np.ndarray, str, str]:
             raise InputError(f"--{name} needs {arm.n} numbers for arm {arm.name!r}, got {v.shape[0]}")
     prismatic = np.array([t == "P" for t in arm.joint_types])
     q = np.where(prismatic, q_deg, np.deg2rad(q_deg))
-    rows = args.rows or PAPER_ARMS.get(arm.name, "xyz")
+    rows = PAPER_ARMS.get(arm.name, "xyz") if args.rows is None else args.rows
     if "," in rows or rows.isdigit():
         try:
             rows = [int(r) for r in rows.split(",")]
