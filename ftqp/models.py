@@ -1,8 +1,11 @@
 """Built-in robot models.
 
-Each function returns a new :class:`ftqp.DHArm`. Its docstring gives where the
-numbers come from. :func:`from_urdf` builds an arm from any URDF through
-Pinocchio (the ``urdf`` extra); docs/models.md lists them all.
+Each DH table's function (``panda()``, ``gen3_dh()``, ...) returns a new
+:class:`ftqp.DHArm`; its docstring gives where the numbers come from.
+:func:`robot` builds a named URDF robot (``robot("gen3")``) and :func:`from_urdf`
+an arm from any URDF, both as a :class:`ftqp.arms.URDFArm` through Pinocchio
+(the ``urdf`` extra); :func:`load` takes any of these names as ``--arm`` does.
+docs/models.md lists them all.
 """
 
 from __future__ import annotations

@@ -48,3 +48,13 @@ def test_from_urdf_refuses_an_empty_path_with_a_model_error():
     for source in ("", "   "):
         with pytest.raises(ModelError, match="URDF path is empty"):
             models.from_urdf(source, tip="tool0")
+
+
+def test_the_models_page_names_the_class_each_constructor_returns():
+    """The API page of ftqp.models opens with its docstring: it must not say every arm is a DHArm."""
+    pytest.importorskip("pinocchio")
+    from ftqp import models
+
+    for arm in (models.gen3_dh(), models.robot("gen3"), models.load("gen3")):
+        assert type(arm).__name__ in models.__doc__
+    assert "Each function returns a new :class:`ftqp.DHArm`" not in models.__doc__
