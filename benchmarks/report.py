@@ -392,6 +392,8 @@ def write_report(
         md.append(table([
             {"what": "ftqp.solve(solver='daqp'), active limits", "us": overhead["solve_daqp_us"]},
             {"what": "the same two stages on daqp.solve directly", "us": overhead["direct_daqp_us"]},
+            *([{"what": "qpsolvers solve_ls + solve_qp on DAQP", "us": overhead["pipeline_us"]}]
+              if "pipeline_us" in overhead else []),
             {"what": "ftqp.solve, no limit active (fast path)", "us": overhead["fast_path_us"]},
             {"what": "ftqp.closed_form", "us": overhead["closed_form_us"]},
             {"what": "all 7 single faults, active limits (total)", "us": overhead["panda_7_single_faults_ms"] * 1e3},
@@ -403,7 +405,11 @@ def write_report(
             f"(bounds and KKT of both stages): ftqp.solve {overhead.get('success_solve', '?')} of "
             f"{overhead['cases_active']}, the direct stages {overhead.get('success_direct', '?')} of "
             f"{overhead['cases_active']} (DAQP regularises stage 1's singular Hessian, eps_prox, and stops at its "
-            "tolerances). Where ftqp.solve's time goes "
+            "tolerances)"
+            + (f", the qpsolvers pipeline {overhead['success_pipeline']} of {overhead['cases_active']} (its jump "
+               f"{overhead['max_jump_excess_pipeline_mps']:.1e} m/s above ftqp's at most)"
+               if "success_pipeline" in overhead else "")
+            + ". Where ftqp.solve's time goes "
             f"(cProfile, {overhead['profile_calls']} calls on one fault, cumulative):\n"
         )
         md.append("```\n" + overhead["profile"] + "\n```\n")

@@ -52,7 +52,7 @@ def test_readme_quotes_every_target_of_the_committed_benchmark_report():
     report = (README.parent / "benchmarks" / "results" / "REPORT.md").read_text()
     section = report.split("## Targets", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| target")]
-    assert len(rows) == 5
+    assert len(rows) >= 5  # the report's targets (issues 8 and 14), as many as it measured
     text = README.read_text()
     for row in rows:
         assert row in text, row
