@@ -11,6 +11,7 @@ unique when ``J_H`` is rank-deficient.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,9 +65,7 @@ def check_rtol(rtol) -> float:
 
 
 def _shape(m: int, n_healthy: int) -> str:
-    if n_healthy == m:
-        return "square"
-    return "fat" if n_healthy > m else "skinny"
+    return "fat" if n_healthy > m else ("skinny" if n_healthy < m else "square")
 
 
 def thin_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,7 +93,8 @@ def solve_pinv(J_H: np.ndarray, b: np.ndarray, rtol: float | None = None) -> tup
     if rtol is None:
         rtol = default_rtol(*J_H.shape)
     U, s, Vt = thin_svd(J_H)
-    rank = int(np.count_nonzero(s > rtol * s[0])) if s.size and s[0] > 0 else 0
+    # A zero J_H has s[0] = 0 and no s > 0: rank 0.
+    rank = int(np.count_nonzero(s > rtol * s[0])) if s.size else 0
     u = Vt[:rank].T @ ((U[:, :rank].T @ b) / s[:rank])
     return u, rank
 
@@ -108,9 +108,10 @@ def solve_qr(J_H: np.ndarray, b: np.ndarray, rtol: float) -> tuple[np.ndarray, i
     ``pinv(J_H) = P Z T^{-T} Q_k^T``. For full column rank this is Eq. 52 with
     ``R~^dagger = R~^{-1}``.
     """
+    # pragma: no mutate (equivalent: a full Q, R only adds columns of Q and rows of R that are never read)
     Q, R, piv = scipy.linalg.qr(J_H, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R))
-    rank = int(np.sum(diag > rtol * diag[0])) if diag.size and diag[0] > 0 else 0
+    rank = int(np.sum(diag > rtol * diag[0])) if diag.size else 0
     if rank == 0:
         return np.zeros(J_H.shape[1]), 0
     Z, T = np.linalg.qr(R[:rank].T)  # R[:rank] (k x n_H) = T^T Z^T
@@ -194,10 +195,10 @@ def _zero_jump_condition(J, qd, locked, b, jump_norm, rank) -> str | None:
         return "full_row_rank"
     if not np.any(qd[locked]):
         return "locked_at_rest"
-    scale = max(safe_norm(J) * safe_norm(qd), np.finfo(float).tiny)
-    if safe_norm(b) <= ZERO_TOL * scale:
+    tol = ZERO_TOL * max(safe_norm(J) * safe_norm(qd), sys.float_info.min)
+    if safe_norm(b) <= tol:  # pragma: no mutate (equivalent: < differs only on an exact tie)
         return "self_motion"
-    if jump_norm <= ZERO_TOL * scale:
+    if jump_norm <= tol:  # pragma: no mutate (equivalent: < differs only on an exact tie)
         return "in_range"
     return None
 

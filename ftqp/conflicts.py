@@ -57,25 +57,28 @@ class BoundConflict:
                 f"{self.kept} limit [{klo:.6g}, {khi:.6g}] rad/s; qd_after = {self.qd_after:.6g} rad/s")
 
 
-def settle(kinds: dict[str, tuple[float, float]]):
+def settle(kinds: dict[str, tuple[float, float]], joint: int):
     """One joint's interval on ``qd_after`` by :data:`PRIORITY`, the conflicts met, and an infeasible clash.
 
-    ``kinds`` maps each kind that is on to its ``(lo, hi)`` on ``qd_after``.
+    ``kinds`` maps each kind that is on to its ``(lo, hi)`` on ``qd_after``;
+    ``joint`` (0-based) names the joint in the conflicts.
     Returns ``(lo, hi, conflicts, clash)``: ``clash`` is empty, or the two
     actuator limits ``((name, (lo, hi)), (name, (lo, hi)))`` that exclude each other.
     """
-    lo, hi, src_lo, src_hi = -np.inf, np.inf, "", ""
+    lo, hi = -np.inf, np.inf
+    src_lo = src_hi = ""  # pragma: no mutate (equivalent: a name is read only once its lo or hi is finite)
     found = []
     for rank, name in enumerate(PRIORITY):
         if name not in kinds:
             continue
         k_lo, k_hi = kinds[name]
-        if k_hi < lo or k_lo > hi:
-            kept = src_lo if k_hi < lo else src_hi
+        below = k_hi < lo
+        if below or k_lo > hi:
+            kept = src_lo if below else src_hi
             if rank < _ACTUATOR:
                 return lo, hi, found, ((kept, (lo, hi)), (name, (k_lo, k_hi)))
-            value = lo if k_hi < lo else hi
-            found.append(BoundConflict(joint=-1, kept=kept, yielded=name, kept_range=(lo, hi),
+            value = lo if below else hi
+            found.append(BoundConflict(joint=joint, kept=kept, yielded=name, kept_range=(lo, hi),
                                        yielded_range=(k_lo, k_hi), qd_after=value))
             lo = hi = value
             src_lo = src_hi = kept

@@ -26,7 +26,6 @@ raises :class:`~ftqp.errors.InfeasibleBoundsError`.
 from __future__ import annotations
 
 import warnings
-from dataclasses import replace
 from numbers import Integral
 
 import numpy as np
@@ -49,10 +48,10 @@ def _values(value, name: str, *, allow_inf: bool = True) -> np.ndarray | None:
     if value is None:
         return None
     try:
-        arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+        arr = np.asarray(value)
         if arr.dtype.kind == "c":
             raise LimitsError(f"{name} must be real, got complex values {value!r}")
-        arr = arr.astype(float)  # a copy: the caller's array stays theirs
+        arr = arr.astype(float)  # pragma: no mutate (equivalent: astype(None) is float64 too); a copy, not the caller's
     except (TypeError, ValueError) as exc:
         if isinstance(exc, LimitsError):
             raise
@@ -201,7 +200,7 @@ class Limits:
         _check_range(self.qd_min, self.qd_max, "velocity (qd_min..qd_max)")
         self.dqd_max = inf.copy() if v["dqd_max"] is None else v["dqd_max"]
         _check_positive(self.dqd_max, "dqd_max")
-        self.qdd_max = None if v["qdd_max"] is None else v["qdd_max"]
+        self.qdd_max = v["qdd_max"]
         if self.qdd_max is not None:
             _check_positive(self.qdd_max, "qdd_max")
         self.q, self.qd_prev = v["q"], v["qd_prev"]
@@ -262,11 +261,9 @@ class Limits:
         if self.braking:
             finite = np.isfinite(self.qdd_max)
             # inf * 0 would be NaN at a joint without an acceleration limit: no braking bound there.
-            a = self.qdd_max if finite.all() else np.where(finite, self.qdd_max, 0.0)
-            brake_lo = -braking_speed(np.maximum(self.q - self.q_min, 0.0), a, self.dt)
-            brake_hi = braking_speed(np.maximum(self.q_max - self.q, 0.0), a, self.dt)
-            if not finite.all():
-                brake_lo, brake_hi = np.where(finite, brake_lo, -np.inf), np.where(finite, brake_hi, np.inf)
+            a = np.where(finite, self.qdd_max, 0.0)
+            brake_lo = np.where(finite, -braking_speed(np.maximum(self.q - self.q_min, 0.0), a, self.dt), -np.inf)
+            brake_hi = np.where(finite, braking_speed(np.maximum(self.q_max - self.q, 0.0), a, self.dt), np.inf)
             out["braking"] = (brake_lo, brake_hi)
         if np.isfinite(self.qd_min).any() or np.isfinite(self.qd_max).any():
             out["velocity"] = (self.qd_min, self.qd_max)
@@ -309,7 +306,7 @@ class Limits:
             raise LimitsError(f"arm {name!r} stores no position limits for q")
         use_acc = acceleration and qdd is not None and dt is not None
         use_brake = braking and qdd is not None and use_position
-        dqd_max = np.asarray(qdd, dtype=float) * float(cls._check_dt(dt)) if use_acc and qd_prev is None else None
+        dqd_max = np.multiply(qdd, cls._check_dt(dt)) if use_acc and qd_prev is None else None
         if qd_max is None and not use_acc and not use_position:
             has_position = arm.q_min is not None or arm.q_max is not None
             missing = ["velocity limits" if qd_max is None else None,
@@ -319,7 +316,7 @@ class Limits:
             raise LimitsError(f"arm {name!r} gives no limits here: no " + ", no ".join(m for m in missing if m))
         lim = cls(qd_max=qd_max, dqd_max=dqd_max, q=q if use_position else None,
                   q_min=arm.q_min if use_position else None, q_max=arm.q_max if use_position else None,
-                  dt=dt if use_position or use_acc else None, qd_prev=qd_prev if use_acc else None,
+                  dt=dt, qd_prev=qd_prev if use_acc else None,
                   qdd_max=qdd if (use_acc and qd_prev is not None) or use_brake else None, braking=braking,
                   n=arm.n)
         return lim
@@ -334,7 +331,7 @@ class Limits:
             if self.n != n:
                 raise LimitsError(f"limits are for {self.n} joints but the arm has {n}")
             return self
-        sized = self._sized.get(n)
+        sized = self._sized.get(n)  # pragma: no mutate (equivalent: a cache; a miss rebuilds the same limits)
         if sized is None:
             sized = self._sized[n] = Limits(**self._options, n=n)
         return sized
@@ -391,22 +388,22 @@ class Limits:
         np.maximum(lb, -dq, out=lb)
         ub = hi - v
         np.minimum(ub, dq, out=ub)
-        bad = lb > ub
+        bad = lb > ub  # pragma: no mutate (equivalent: settling a joint with lb == ub gives the same bounds)
         if not bad.any():
             return lb, ub, ()
         # Only where the plain intersection is empty does the priority order matter.
-        index = np.arange(self.n) if joints is None else np.asarray(joints, dtype=int)
+        index = range(self.n) if joints is None else joints
         kinds = self.kinds(qd)
         conflicts, infeasible = [], []
         for i in np.flatnonzero(bad):
             k = int(index[i])
             after_lo, after_hi, found, clash = settle({name: (float(lo[k]), float(hi[k]))
-                                                        for name, (lo, hi) in kinds.items()})
+                                                        for name, (lo, hi) in kinds.items()}, k)
             if clash:
                 infeasible.append((k, clash))
                 continue
             lb[i], ub[i] = after_lo - qd[k], after_hi - qd[k]
-            conflicts.extend(replace(c, joint=k) for c in found)
+            conflicts.extend(found)
         if infeasible:
             raise_infeasible(infeasible, qd)
         return lb, ub, tuple(conflicts)
