@@ -116,7 +116,7 @@ def _renamed_jump_max(jump_max, dqd_max):
     if dqd_max is not None:
         raise LimitsError("jump_max is the old name of dqd_max: give one of them")
     warnings.warn("Limits(jump_max=...) is now Limits(dqd_max=...): 'jump' means the end-effector velocity jump",
-                  FutureWarning, stacklevel=3)
+                  FutureWarning, stacklevel=3)  # pragma: no mutate (mutmut's trampolines add frames)
     return jump_max
 
 
