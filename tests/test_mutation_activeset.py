@@ -1,0 +1,190 @@
+"""ftqp's active-set method (ftqp/qp/activeset.py) on small problems of every kind, from every kind of start.
+
+The references: brute-force enumeration of the faces of the box for the lexicographic QP
+(tests/reference.py) and scipy's bounded least squares on the augmented system for the weighted QP.
+Written after a mutmut run (docs/testing.md): each start, shape and degeneracy below drives a path of
+the method that the campaign reaches but the fast tests did not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from ftqp.qp import activeset
+from tests.reference import brute_force
+
+
+def _problem(rng, kind: str):
+    """A normalised-size problem (||J||_F ~ 1, ||b|| ~ 1) whose box makes bounds active."""
+    m, h = int(rng.integers(1, 4)), int(rng.integers(2, 6))
+    J = rng.standard_normal((m, h))
+    if kind == "rank_deficient" and min(m, h) > 1:
+        J = rng.standard_normal((m, 1)) @ rng.standard_normal((1, h))
+    if kind == "duplicate":
+        J[:, -1] = J[:, 0]
+    if kind == "zero_column":
+        J[:, -1] = 0.0
+    if kind == "ill" and min(m, h) > 1:
+        U, _, Vt = np.linalg.svd(J, full_matrices=False)
+        J = U @ np.diag(np.logspace(0, -4, min(m, h))) @ Vt
+    J /= np.linalg.norm(J)
+    b = rng.standard_normal(m)
+    b /= np.linalg.norm(b)
+    width = rng.uniform(0.05, 0.6, h)
+    centre = rng.uniform(-0.3, 0.3, h) if kind != "zero_in_box" else np.zeros(h)
+    lb, ub = centre - width, centre + width
+    if kind == "one_sided":
+        lb[rng.random(h) < 0.5] = -np.inf
+        ub[rng.random(h) < 0.5] = np.inf
+    if kind == "pinned":
+        k = int(rng.integers(h))
+        lb[k] = ub[k] = centre[k]
+    if kind == "nothing_lost":
+        b[:] = 0.0
+        lb[0], ub[0] = 0.2, 0.5  # u = 0 is outside the box
+    return J, b, lb, ub
+
+
+KINDS = ["random", "rank_deficient", "duplicate", "zero_column", "ill", "one_sided", "pinned", "nothing_lost",
+         "zero_in_box"]
+
+
+def _starts(rng, J, b, lb, ub):
+    """Cold start, the empty face, every bound held, and random faces with random iterates."""
+    h = J.shape[1]
+    x0, act0 = activeset.cold_start(J, b, lb, ub)
+    yield act0, x0
+    yield np.zeros(h, dtype=np.int8), None
+    yield np.where(np.isfinite(ub), 1, np.where(np.isfinite(lb), -1, 0)).astype(np.int8), None
+    for _ in range(2):
+        act = rng.integers(-1, 2, h).astype(np.int8)
+        act[(act < 0) & ~np.isfinite(lb)] = 0
+        act[(act > 0) & ~np.isfinite(ub)] = 0
+        u0 = np.clip(rng.uniform(-1, 1, h), lb, ub)
+        yield act, u0
+
+
+def _check_certified(point, J, b, lb, ub, u_ref):
+    assert point is not None
+    scale = 1.0 + np.abs(u_ref).max()
+    np.testing.assert_allclose(point.u, u_ref, rtol=0, atol=1e-8 * scale)
+    assert np.all(point.u >= lb) and np.all(point.u <= ub)
+    # The active set names the bounds the point sits on; w is the jump; z1 = -J^T w on the held joints.
+    np.testing.assert_array_equal(point.u[point.active < 0], lb[point.active < 0])
+    np.testing.assert_array_equal(point.u[point.active > 0], ub[point.active > 0])
+    np.testing.assert_allclose(point.w, J @ point.u - b, rtol=0, atol=1e-14)
+    held = point.active != 0
+    np.testing.assert_allclose(point.z1[held], -(J.T @ point.w)[held], rtol=0, atol=1e-14)
+    assert np.all(point.z1[~held] == 0.0)
+    assert 0.0 <= point.dual_violation <= 1.0
+    assert 0 <= point.steps <= activeset.max_steps(J.shape[1])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_active_set_method_reaches_the_brute_force_optimum_from_any_start(kind):
+    rng = np.random.default_rng(KINDS.index(kind))
+    for _ in range(8):
+        J, b, lb, ub = _problem(rng, kind)
+        u_ref = brute_force(J, b, lb, ub).u
+        for act, u0 in _starts(rng, J, b, lb, ub):
+            point = activeset.solve(J, b, lb, ub, act, u0)
+            _check_certified(point, J, b, lb, ub, u_ref)
+            if point.nu is not None and np.any(point.active != 0):
+                # Stage 2's multipliers: z2 = -(u + J^T nu) on the held joints, 0 on the free ones.
+                held = point.active != 0
+                np.testing.assert_allclose(point.z2[held], -(point.u + J.T @ point.nu)[held], rtol=0,
+                                           atol=1e-8 * (1 + np.abs(point.nu).max()))
+
+
+def test_the_certificate_takes_no_step_from_the_optimal_face_and_refuses_others_without_steps():
+    rng = np.random.default_rng(40)
+    checked = 0
+    for _ in range(30):
+        J, b, lb, ub = _problem(rng, "random")
+        point = activeset.solve(J, b, lb, ub, np.zeros(J.shape[1], dtype=np.int8))
+        assert point is not None
+        again = activeset.solve(J, b, lb, ub, point.active, point.u, steps=0)
+        assert again is not None and again.steps == 0
+        np.testing.assert_array_equal(again.u, point.u)
+        if point.steps > 0:
+            # The empty face was not the optimum's: without steps, no answer.
+            assert activeset.solve(J, b, lb, ub, np.zeros(J.shape[1], dtype=np.int8), steps=0) is None
+            checked += 1
+    assert checked > 10
+
+
+def _weighted_reference(J, b, lb, ub, lam):
+    """BVLS on ``[J; sqrt(lam) I] u = [b; 0]``, pinned joints (lb = ub) substituted (BVLS needs lb < ub)."""
+    h = J.shape[1]
+    pinned = lb == ub
+    u = np.where(pinned, lb, 0.0)
+    free = ~pinned
+    A = np.vstack([J[:, free], np.sqrt(lam) * np.eye(int(free.sum()))])
+    rhs = np.concatenate([b - J[:, pinned] @ lb[pinned], np.zeros(int(free.sum()))])
+    u[free] = lsq_linear(A, rhs, bounds=(lb[free], ub[free]), method="bvls", tol=1e-15).x
+    assert u.shape == (h,)
+    return u
+
+
+@pytest.mark.parametrize("kind", ["random", "rank_deficient", "one_sided", "pinned", "duplicate"])
+def test_the_weighted_qp_equals_bounded_least_squares_on_the_augmented_system(kind):
+    """``min 1/2 ||J u - b||^2 + lam/2 ||u||^2`` over the box is BVLS on ``[J; sqrt(lam) I] u = [b; 0]``."""
+    rng = np.random.default_rng(50 + len(kind))
+    for _ in range(8):
+        J, b, lb, ub = _problem(rng, kind)
+        h = J.shape[1]
+        lam = float(10.0 ** rng.uniform(-4, 0))
+        ref = _weighted_reference(J, b, lb, ub, lam)
+        x0, act0 = activeset.cold_start(J, b, lb, ub, lam)
+        for act, u0 in [(act0, x0), (np.zeros(h, dtype=np.int8), None), (-act0, None)]:
+            act = np.where(((act < 0) & ~np.isfinite(lb)) | ((act > 0) & ~np.isfinite(ub)), 0, act).astype(np.int8)
+            point = activeset.solve(J, b, lb, ub, act, u0, lam=lam)
+            assert point is not None and point.nu is None and point.z2 is None
+            np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-9)
+            held = point.active != 0
+            g = J.T @ (J @ point.u - b) + lam * point.u  # the weighted gradient: -g on held joints
+            np.testing.assert_allclose(point.z1[held], -g[held], rtol=0, atol=1e-14)
+            sign = held & (lb != ub)  # a pinned joint (lb = ub) is held whatever its gradient
+            assert np.all(point.active[sign] * g[sign] <= 1e-9)  # a held joint's gradient pushes it out
+            assert 0.0 <= point.dual_violation <= 1.0
+
+
+def test_cold_start_is_the_closed_form_clipped_into_the_box():
+    rng = np.random.default_rng(60)
+    for _ in range(20):
+        J, b, lb, ub = _problem(rng, "random")
+        for lam in (0.0, 0.1):
+            h = J.shape[1]
+            u = np.linalg.lstsq(np.vstack([J, np.sqrt(lam) * np.eye(h)]), np.concatenate([b, np.zeros(h)]),
+                                rcond=None)[0]
+            x, act = activeset.cold_start(J, b, lb, ub, lam)
+            np.testing.assert_allclose(x, np.clip(u, lb, ub), rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(act, (u > ub).astype(int) - (u < lb))
+    # A point exactly on a bound is not clipped, so it is not held.
+    x, act = activeset.cold_start(np.eye(2), np.array([1.0, 0.5]), np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(x, [1.0, 0.5])
+    assert act.tolist() == [0, 0]
+
+
+def test_guess_active_tolerance_is_relative_to_the_point():
+    """Within ``GUESS_RTOL (1 + max|u|)`` of a bound counts as on it; here ``max|u| = 3``."""
+    tol = activeset.GUESS_RTOL * 4.0
+    lb, ub = np.array([-1.0, -1.0, -5.0]), np.array([1.0, 1.0, 5.0])
+    u = np.array([1.0 - 0.9 * tol, -1.0 + 0.9 * tol, 3.0])
+    assert activeset.guess_active(u, lb, ub).tolist() == [1, -1, 0]
+    u = np.array([1.0 - 1.1 * tol, -1.0 + 1.1 * tol, 3.0])
+    act = activeset.guess_active(u, lb, ub)
+    assert act.tolist() == [0, 0, 0] and act.dtype == np.int8
+
+
+def test_guess_active_multipliers_are_relative_to_the_largest():
+    """A multiplier counts when above 1e-6 of the largest, whatever their units."""
+    lb, ub = np.full(4, -1.0), np.full(4, 1.0)
+    u = np.zeros(4)
+    for unit in (1e-3, 1.0, 1e3):
+        z = np.array([1.0, -2e-6, 0.5e-6, -0.5e-6]) * unit
+        assert activeset.guess_active(u, lb, ub, z).tolist() == [1, -1, 0, 0], unit
+    # A z_box shorter than u is not the bound multipliers: ignored.
+    assert activeset.guess_active(u, lb, ub, np.ones(3)).tolist() == [0, 0, 0, 0]
