@@ -108,8 +108,7 @@ def solve_qr(J_H: np.ndarray, b: np.ndarray, rtol: float) -> tuple[np.ndarray, i
     ``pinv(J_H) = P Z T^{-T} Q_k^T``. For full column rank this is Eq. 52 with
     ``R~^dagger = R~^{-1}``.
     """
-    # pragma: no mutate (equivalent: a full Q, R only adds columns of Q and rows of R that are never read)
-    Q, R, piv = scipy.linalg.qr(J_H, mode="economic", pivoting=True)
+    Q, R, piv = scipy.linalg.qr(J_H, mode="economic", pivoting=True)  # pragma: no mutate (full: unread extra Q, R)
     diag = np.abs(np.diag(R))
     rank = int(np.sum(diag > rtol * diag[0])) if diag.size else 0
     if rank == 0:

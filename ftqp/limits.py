@@ -43,8 +43,8 @@ def _one_based(mask: np.ndarray) -> list[int]:
     return (np.flatnonzero(mask) + 1).tolist()
 
 
-def _values(value, name: str, *, allow_inf: bool = True) -> np.ndarray | None:
-    """A float copy of a scalar or 1-D limit, or None; complex, NaN (and inf when not allowed) -> LimitsError."""
+def _values(value, name: str, *, finite: bool = False) -> np.ndarray | None:
+    """A float copy of a scalar or 1-D limit, or None; complex, NaN (and inf when ``finite``) -> LimitsError."""
     if value is None:
         return None
     try:
@@ -61,7 +61,7 @@ def _values(value, name: str, *, allow_inf: bool = True) -> np.ndarray | None:
                           f"got shape {arr.shape}")
     if np.isnan(arr).any():
         raise LimitsError(f"{name} contains NaN at joints {_one_based(np.isnan(np.atleast_1d(arr)))} (1-based)")
-    if not allow_inf and not np.isfinite(arr).all():
+    if finite and not np.isfinite(arr).all():
         raise LimitsError(f"{name} must be finite, got inf at joints {_one_based(~np.isfinite(np.atleast_1d(arr)))}"
                           " (1-based)")
     return arr
@@ -115,8 +115,8 @@ def _renamed_jump_max(jump_max, dqd_max):
         return dqd_max
     if dqd_max is not None:
         raise LimitsError("jump_max is the old name of dqd_max: give one of them")
-    warnings.warn("Limits(jump_max=...) is now Limits(dqd_max=...): 'jump' means the end-effector velocity jump",
-                  FutureWarning, stacklevel=3)  # pragma: no mutate (mutmut's trampolines add frames)
+    message = "Limits(jump_max=...) is now Limits(dqd_max=...): 'jump' means the end-effector velocity jump"
+    warnings.warn(message, FutureWarning, stacklevel=3)  # pragma: no mutate (mutmut's trampolines add frames)
     return jump_max
 
 
@@ -180,9 +180,9 @@ class Limits:
         dqd_max = _renamed_jump_max(jump_max, dqd_max)
         raw = {
             "qd_min": _values(qd_min, "qd_min"), "qd_max": _values(qd_max, "qd_max"),
-            "dqd_max": _values(dqd_max, "dqd_max"), "q": _values(q, "q", allow_inf=False),
+            "dqd_max": _values(dqd_max, "dqd_max"), "q": _values(q, "q", finite=True),
             "q_min": _values(q_min, "q_min"), "q_max": _values(q_max, "q_max"),
-            "qd_prev": _values(qd_prev, "qd_prev", allow_inf=False), "qdd_max": _values(qdd_max, "qdd_max"),
+            "qd_prev": _values(qd_prev, "qd_prev", finite=True), "qdd_max": _values(qdd_max, "qdd_max"),
         }
         if all(v is None for v in raw.values()):
             raise LimitsError("Limits needs at least one of qd_min, qd_max, dqd_max, q_min, q_max, qdd_max")
@@ -261,7 +261,7 @@ class Limits:
         if self.braking:
             finite = np.isfinite(self.qdd_max)
             # inf * 0 would be NaN at a joint without an acceleration limit: no braking bound there.
-            a = np.where(finite, self.qdd_max, 0.0)
+            a = np.where(finite, self.qdd_max, 0.0)  # pragma: no mutate (equivalent: any finite filler)
             brake_lo = np.where(finite, -braking_speed(np.maximum(self.q - self.q_min, 0.0), a, self.dt), -np.inf)
             brake_hi = np.where(finite, braking_speed(np.maximum(self.q_max - self.q, 0.0), a, self.dt), np.inf)
             out["braking"] = (brake_lo, brake_hi)
@@ -309,7 +309,7 @@ class Limits:
         dqd_max = np.multiply(qdd, cls._check_dt(dt)) if use_acc and qd_prev is None else None
         if qd_max is None and not use_acc and not use_position:
             has_position = arm.q_min is not None or arm.q_max is not None
-            missing = ["velocity limits" if qd_max is None else None,
+            missing = ["velocity limits",
                        ("acceleration limits" if qdd is None else "dt for its acceleration limits") if acceleration
                        else None,
                        ("position limits" if not has_position else "q for its position limits") if position else None]

@@ -146,6 +146,7 @@ def test_the_weighted_qp_equals_bounded_least_squares_on_the_augmented_system(ki
             held = point.active != 0
             g = J.T @ (J @ point.u - b) + lam * point.u  # the weighted gradient: -g on held joints
             np.testing.assert_allclose(point.z1[held], -g[held], rtol=0, atol=1e-14)
+            assert np.all(point.z1[~held] == 0.0)
             sign = held & (lb != ub)  # a pinned joint (lb = ub) is held whatever its gradient
             assert np.all(point.active[sign] * g[sign] <= 1e-9)  # a held joint's gradient pushes it out
             assert 0.0 <= point.dual_violation <= 1.0
@@ -162,9 +163,10 @@ def test_cold_start_is_the_closed_form_clipped_into_the_box():
             x, act = activeset.cold_start(J, b, lb, ub, lam)
             np.testing.assert_allclose(x, np.clip(u, lb, ub), rtol=0, atol=1e-12)
             np.testing.assert_array_equal(act, (u > ub).astype(int) - (u < lb))
+            assert act.dtype == np.int8  # the active sets' type (activeset.Certified.active)
     # A point exactly on a bound is not clipped, so it is not held.
-    x, act = activeset.cold_start(np.eye(2), np.array([1.0, 0.5]), np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
-    np.testing.assert_array_equal(x, [1.0, 0.5])
+    x, act = activeset.cold_start(np.eye(2), np.array([1.0, -1.0]), np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(x, [1.0, -1.0])
     assert act.tolist() == [0, 0]
 
 

@@ -95,6 +95,11 @@ def test_shape_of_the_reduced_jacobian(m, h, shape):
     assert ftqp.closed_form(J, np.ones(h + 1), [h]).shape == shape
 
 
+def test_solve_qr_of_no_columns_is_empty():
+    u, rank = cf.solve_qr(np.zeros((3, 0)), np.ones(3), 1e-12)
+    assert u.shape == (0,) and rank == 0
+
+
 def test_solve_pinv_defaults_to_the_matrix_rank_tolerance():
     rng = np.random.default_rng(8)
     for m, h in [(3, 5), (5, 3), (4, 4)]:

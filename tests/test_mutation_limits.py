@@ -246,13 +246,14 @@ def test_the_old_name_warns_with_the_new_name():
         ({"qd_max": 1.0, "dqd_max": 0.1, "q": [0.0, 0.0], "q_min": -1.0, "q_max": 1.0, "dt": 0.01,
           "qd_prev": [0.0, 0.0], "qdd_max": 5.0}, list(PRIORITY)),
         ({"q": [0.0], "q_min": -1.0, "dt": 0.5}, ["position"]),
+        ({"qd_max": [np.inf, np.inf]}, []),
     ],
 )
 def test_repr_lists_the_kinds_that_are_on_in_priority_order(kwargs, kinds):
     lim = ftqp.Limits(**kwargs)
     n = lim.n or "any"
     dt = f", dt={kwargs['dt']} s" if "dt" in kwargs else ""
-    assert repr(lim) == f"Limits(n={n}, {', '.join(kinds)}{dt})"
+    assert repr(lim) == f"Limits(n={n}, {', '.join(kinds) or 'none'}{dt})"
     assert kinds == [k for k in PRIORITY if k in lim.kinds(np.zeros(lim.n or 2))]
 
 

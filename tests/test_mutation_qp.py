@@ -90,8 +90,9 @@ def test_residuals_take_integer_points_sparse_matrices_and_empty_constraints():
     sparse = Problem(scipy.sparse.csc_matrix(_P), _Q, scipy.sparse.csc_matrix(_G), _H, scipy.sparse.csc_matrix(_A),
                      _B, _LB, _UB)
     assert kkt.residuals(sparse, x, y, z, zb) == pytest.approx(dense, abs=1e-15)
-    empty = Problem(_P, _Q, A=np.zeros((0, 2)), b=np.zeros(0))
-    assert kkt.residuals(empty, [0.5, 0.0], np.zeros(0)) == pytest.approx((0.0, np.abs(_P @ [0.5, 0] + _Q).max()))
+    empty = Problem(_P, _Q, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+    assert kkt.residuals(empty, [0.5, 0.0], np.zeros(0), np.zeros(0)) == pytest.approx(
+        (0.0, np.abs(_P @ [0.5, 0] + _Q).max()))
 
 
 # ---------------------------------------------------------------- kkt.scaled_violation
@@ -111,6 +112,11 @@ def _scaled_by_hand(P, q, a, lba, uba, lbx, ubx, x, lam_a, lam_x):
         elif lam < 0:
             comp = max(comp, -lam * (abs(v - lo) if np.isfinite(lo) else ps))
     return max(primal / ps, dual / ds, comp / (ps * ds))
+
+
+def test_scaled_violation_of_an_empty_problem_is_zero():
+    e = np.zeros(0)
+    assert kkt.scaled_violation(np.zeros((0, 0)), e, np.zeros((0, 0)), e, e, e, e, e, e, e) == 0.0
 
 
 def test_scaled_violation_is_zero_at_a_kkt_point():
@@ -187,7 +193,7 @@ def test_certify_refuses_a_point_outside_the_box_beyond_rtol(joint, side):
     u = _optimum()
     tol = kkt.CERTIFY_RTOL * (1.0 + 0.3)
     inside = u.copy()
-    inside[joint] += side * 0.5 * tol  # outside the box, but within the tolerance: still the optimum
+    inside[joint] += side * 0.9 * tol  # outside the box, but within the tolerance: still the optimum
     assert kkt.certify(_J, _BV, *_BOX, inside).certified
     outside = u.copy()
     outside[joint] += side * 1.5 * tol

@@ -152,7 +152,8 @@ _all = np.logical_and.reduce
 
 
 def _max_abs(x: np.ndarray) -> float:
-    return float(np.abs(x).max()) if x.size else 0.0
+    """``max|x|`` of a non-empty ``x``."""
+    return float(_amax(np.abs(x)))
 
 
 def guess_active(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, z_box: np.ndarray | None = None) -> np.ndarray:
