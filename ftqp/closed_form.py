@@ -50,7 +50,7 @@ def default_rtol(m: int, n_healthy: int) -> float:
 
 def safe_norm(x: np.ndarray) -> float:
     """``||x||_2`` (Frobenius for a matrix) by ``math.hypot``, which neither overflows nor underflows."""
-    return math.hypot(*(x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist())
+    return math.hypot(*np.ravel(x).tolist())
 
 
 def check_rtol(rtol) -> float:
@@ -76,7 +76,9 @@ def thin_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     U, s, Vt, info = _dgesdd(A, full_matrices=0)
     if info != 0:
-        U, s, Vt = scipy.linalg.svd(A, full_matrices=False, lapack_driver="gesvd")
+        U, s, Vt = scipy.linalg.svd(
+            A, full_matrices=False, lapack_driver="gesvd",  # pragma: no mutate (no matrix that gesdd fails on)
+        )
     return U, s, Vt
 
 

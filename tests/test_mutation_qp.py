@@ -14,6 +14,7 @@ import scipy.sparse
 from qpsolvers import Problem
 
 from ftqp.qp import kkt
+from ftqp.qp.linalg import Face
 from ftqp.qp.scaling import Scaling
 from tests.reference import brute_force
 
@@ -247,9 +248,24 @@ def test_a_zero_jacobian_or_nothing_lost():
     J = np.ones((2, 3))  # ||J||_F = 2.449 -> 2
     # Nothing lost, no bound forces a move: velocity scale 1.
     assert Scaling.of(J, np.zeros(2), *box).velocity == 1.0
+    assert Scaling.of(J, np.zeros(2), np.full(3, -np.inf), np.full(3, np.inf)).velocity == 1.0  # no finite bound
     # Nothing lost: the largest forced move sets the velocity scale, ignoring infinite ends.
     lb, ub = np.array([3.0, -np.inf, -1.0]), np.array([np.inf, -0.5, 1.0])
     assert Scaling.of(J, np.zeros(2), lb, ub).velocity == 2.0  # max(3, 0.5) = 3 -> 2
     assert Scaling.of(J, np.zeros(2), -ub, -lb).velocity == 2.0
     assert Scaling.of(J, np.zeros(2), np.array([-1.0, 0.6, -1.0]), np.full(3, 1.0)).velocity == 0.5
     assert Scaling.of(J, np.zeros(2), np.full(3, -1.0), np.array([1.0, -0.6, 1.0])).velocity == 0.5
+
+
+# ---------------------------------------------------------------- linalg.Face.dual
+
+
+@pytest.mark.parametrize(("m", "k"), [(2, 4), (3, 3), (4, 2)])
+def test_face_dual_is_the_least_norm_solution_of_the_transposed_system(m, k):
+    """``dual(v) = pinv(J_F)^T v`` on the Cholesky route (fat, square, skinny) and on the SVD route."""
+    rng = np.random.default_rng(m * 10 + k)
+    J_F = rng.standard_normal((m, k))
+    v = rng.standard_normal(k)
+    for face in (Face(J_F, scale=np.linalg.norm(J_F)), Face(J_F @ np.diag([1.0] * (k - 1) + [1e-12]))):
+        np.testing.assert_allclose(face.dual(v), np.linalg.pinv(face.J).T @ v, rtol=1e-9, atol=1e-12)
+    assert Face(J_F, scale=np.linalg.norm(J_F)).chol is not None  # the premise: the first took the Cholesky route

@@ -29,7 +29,7 @@ from ..closed_form import safe_norm
 def _power_of_two(x: float) -> float:
     """A power of two within a factor of two of ``x > 0``, kept within the normal floating-point range."""
     exponent = math.frexp(x)[1]
-    return math.ldexp(0.5, max(-1000, min(1000, exponent)))
+    return math.ldexp(0.5, max(-1000, min(1000, exponent)))  # pragma: no mutate (equivalent: any clamp well inside)
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class Scaling:
         if not v > 0:
             push = np.concatenate([np.maximum(lb, 0.0), np.maximum(-ub, 0.0)])
             push = push[np.isfinite(push)]
-            v = float(push.max()) if push.size else 0.0
+            v = float(np.max(push, initial=0.0))
         s_u = _power_of_two(v) if v > 0 and math.isfinite(v) else 1.0
         return cls(s_J, s_u, nJ, nb)
 
