@@ -140,7 +140,8 @@ def test_scaled_violation_scales_each_condition_by_its_terms():
         q, a, x = rng.normal(size=n), rng.normal(size=(k, n)), rng.normal(size=n) * rng.choice([0.1, 1, 10])
         lbx, ubx = x - rng.exponential(size=n) * (trial % 2), x + rng.exponential(size=n) * (trial % 3 == 0)
         ax = a @ x
-        lba, uba = ax - rng.exponential(size=k), ax + rng.exponential(size=k) - 0.3 * (trial % 5 == 0)
+        lba = ax - rng.exponential(size=k) + 0.3 * (trial % 7 == 0)  # some rows violate one side
+        uba = ax + rng.exponential(size=k) - 0.3 * (trial % 5 == 0)
         lbx[rng.random(n) < 0.3], uba[rng.random(k) < 0.3] = -np.inf, np.inf
         lam_a, lam_x = rng.normal(size=k), rng.normal(size=n)
         lam_x *= rng.random(n) < 0.6
