@@ -263,10 +263,11 @@ def test_a_zero_jacobian_or_nothing_lost():
 
 @pytest.mark.parametrize(("m", "k"), [(2, 4), (3, 3), (4, 2)])
 def test_face_dual_is_the_least_norm_solution_of_the_transposed_system(m, k):
-    """``dual(v) = pinv(J_F)^T v`` on the Cholesky route (fat, square, skinny) and on the SVD route."""
+    """``dual(v) = pinv(J_F)^T v`` on both routes: Cholesky (a fat face) and SVD (square, skinny, ill-conditioned)."""
     rng = np.random.default_rng(m * 10 + k)
     J_F = rng.standard_normal((m, k))
     v = rng.standard_normal(k)
     for face in (Face(J_F, scale=np.linalg.norm(J_F)), Face(J_F @ np.diag([1.0] * (k - 1) + [1e-12]))):
         np.testing.assert_allclose(face.dual(v), np.linalg.pinv(face.J).T @ v, rtol=1e-9, atol=1e-12)
-    assert Face(J_F, scale=np.linalg.norm(J_F)).chol is not None  # the premise: the first took the Cholesky route
+    # The premise: a well-conditioned fat face takes the Cholesky route, the others the SVD.
+    assert (Face(J_F, scale=np.linalg.norm(J_F)).chol is not None) == (k > m)
