@@ -311,10 +311,10 @@ def get(name: str) -> DHArm:
     """A built-in model by name (a key of :data:`MODELS`)."""
     from .errors import UnknownNameError
 
-    try:
+    if isinstance(name, str) and name in MODELS:
         return MODELS[name]()
-    except KeyError:
-        raise UnknownNameError(f"unknown arm {name!r}; built-in arms: {sorted(MODELS)}") from None
+    hint = f" ({name!r} is a URDF robot: models.robot({name!r}))" if isinstance(name, str) and name in ROBOTS else ""
+    raise UnknownNameError(f"unknown arm {name!r}{hint}; built-in arms: {sorted(MODELS)}")
 
 
 URDF_PREFIX = "urdf:"

@@ -58,3 +58,16 @@ def test_the_models_page_names_the_class_each_constructor_returns():
     for arm in (models.gen3_dh(), models.robot("gen3"), models.load("gen3")):
         assert type(arm).__name__ in models.__doc__
     assert "Each function returns a new :class:`ftqp.DHArm`" not in models.__doc__
+
+
+def test_get_and_robot_point_at_each_other_and_refuse_unhashable_names():
+    from ftqp import models
+    from ftqp.errors import UnknownNameError
+
+    urdf_hint = r"^unknown arm 'gen3' \('gen3' is a URDF robot: models\.robot\('gen3'\)\); built-in arms: \["
+    with pytest.raises(UnknownNameError, match=urdf_hint):
+        models.get("gen3")
+    with pytest.raises(UnknownNameError, match=r"'gen3_dh' is a DH table: models\.get\('gen3_dh'\)"):
+        models.robot("gen3_dh")
+    with pytest.raises(UnknownNameError, match=r"^unknown arm \['gen3'\]; built-in arms: \[[^;]*\]$"):
+        models.get(["gen3"])  # a list, not a name: no TypeError from the dict lookup
