@@ -33,6 +33,14 @@ def test_bad_run_options_are_one_line_and_write_no_store(tmp_path, capsys, extra
     assert not out.exists()
 
 
+def test_an_empty_out_asks_for_a_store_instead_of_naming_the_current_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["atlas", "paper_planar5", "--out", "", *BASE]) == 1
+    err = capsys.readouterr().err
+    assert err == "ftqp atlas: error: give --samples N and --out STORE (or `ftqp atlas show STORE`)\n"
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     out = tmp_path_factory.mktemp("atlas") / "planar.zarr"

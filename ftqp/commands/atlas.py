@@ -76,7 +76,7 @@ def _rows(text: str):
 def _compute(args) -> int:
     from ..errors import InputError
 
-    if args.out is None or args.samples is None:
+    if not args.out or args.samples is None:
         raise InputError("give --samples N and --out STORE (or `ftqp atlas show STORE`)")
     _check_run_options(args)
     arm = _arm(args)
