@@ -99,3 +99,10 @@ def joint_indices(locked, n: int, *, allow_all: bool = False) -> tuple[int, ...]
             f"all {n} joints are locked: no healthy joint is left to compensate"
         )
     return tuple(sorted(out))
+
+
+def count(value, name: str, minimum: int = 0) -> int:
+    """``value`` as a whole number of at least ``minimum`` (bools, floats, strings and NaN refused)."""
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
+        raise InputError(f"{name} must be a whole number of at least {minimum}, got {value!r}")
+    return int(value)

@@ -90,7 +90,13 @@ def test_manipulability_floor_keeps_the_optimum_off_the_singularity():
 
 
 @pytest.mark.parametrize("bad", [{"faults": [7]}, {"faults": []}, {"min_manipulability": -1.0},
-                                 {"min_manipulability": float("nan")}])
+                                 {"min_manipulability": float("nan")}, {"samples": 0},
+                                 {"samples": float("nan")}, {"refine": -1}, {"starts": 0}, {"iterations": 2.5}])
 def test_bad_search_arguments_are_refused(bad):
     with pytest.raises(InputError):
-        optimal_configuration(models.panda(), samples=64, starts=4, iterations=2, **bad)
+        optimal_configuration(models.panda(), **{"samples": 64, "starts": 4, "iterations": 2, **bad})
+
+
+def test_an_arm_given_by_name_is_refused_with_what_to_pass():
+    with pytest.raises(InputError, match=r"ftqp\.models\.panda"):
+        optimal_configuration("panda", samples=64, starts=4, iterations=2)

@@ -118,6 +118,10 @@ def test_bad_input_fails_before_anything_is_written(tmp_path):
         run_atlas(arm, out, **{**SMALL, "max_faults": 7})
     with pytest.raises(InputError, match="at least 1"):
         run_atlas(arm, out, **{**SMALL, "samples": 0})
+    for bad in ({"workers": -1}, {"workers": 0}, {"scheduler": "local", "workers": -1},
+                {"scheduler": "tcp://127.0.0.1:9", "timeout": float("nan")}, {"timeout": 0}):
+        with pytest.raises(InputError, match=r"workers|timeout"):
+            run_atlas(arm, out, **{**SMALL, **bad})
     t0 = time.perf_counter()
     with pytest.raises(ClusterError, match="cannot reach"):
         run_atlas(arm, out, scheduler="tcp://127.0.0.1:9", timeout=1.0, **SMALL)

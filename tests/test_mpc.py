@@ -253,6 +253,8 @@ def test_solver_failures_mid_run_fall_back_to_the_greedy_qp_and_are_counted_in_t
     ({"layout": "banded"}, "unknown mpc layout"),
     ({"plugin": "hpipm", "layout": "dense"}, "needs the staged"),
     ({"jacobian": "exact"}, "unknown mpc jacobian mode"),
+    ({"fallback_solver": "nope"}, "nope"),
+    ({"options": 3}, "options must be a dict"),
 ])
 def test_bad_layouts_and_jacobian_modes_are_input_errors(kwargs, message):
     with pytest.raises(InputError, match=message):

@@ -7,7 +7,15 @@ import pytest
 
 import ftqp
 from ftqp import MemberStatus, models
-from ftqp.errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
+from ftqp.errors import (
+    AllJointsLockedError,
+    InfeasibleBoundsError,
+    InputError,
+    LimitsError,
+    NonFiniteError,
+    ShapeError,
+    UnknownNameError,
+)
 
 from .campaign import well_conditioned
 from .cases import make_case
@@ -251,8 +259,12 @@ def test_bad_input_raises_typed_errors_before_any_work(monkeypatch):
     all_locked[1] = True
     with pytest.raises(AllJointsLockedError, match=r"members \[1\]"):
         ftqp.solve_batch(J, qd, all_locked, limits)
-    with pytest.raises(ShapeError, match="max_steps"):
-        ftqp.solve_batch(J, qd, mask, limits, max_steps=-1)
+    for steps in (-1, 2.5, "10", True):
+        with pytest.raises(InputError, match="max_steps") as info:
+            ftqp.solve_batch(J, qd, mask, limits, max_steps=steps)
+        assert not isinstance(info.value, ShapeError)
+    with pytest.raises(UnknownNameError, match="nope"):
+        ftqp.solve_batch(J, qd, mask, limits, solver="nope")
 
 
 def test_an_empty_batch_gives_an_empty_result():

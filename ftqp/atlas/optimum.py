@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, nnls
 
+from .._validation import count
 from ..arms import joint_box
 from ..errors import InputError
 from .kernels import null_space_qr
@@ -244,6 +245,10 @@ def optimal_configuration(arm, rows="full", frame: str = "base", samples: int = 
         singularity, and some arms reach their largest worst case only in that limit
         (docs/atlas.md); a floor keeps the answer away from it.
     """
+    if not hasattr(arm, "jacobian") or not hasattr(arm, "n"):
+        raise InputError(f"arm must be an arm of the ftqp.arms.Arm interface (e.g. ftqp.models.panda()), got {arm!r}")
+    samples, refine = count(samples, "samples", 1), count(refine, "refine", 0)
+    starts, iterations = count(starts, "starts", 1), count(iterations, "iterations", 0)
     n = arm.n
     faults = tuple(range(n)) if faults is None else tuple(sorted({int(k) for k in faults}))
     if not faults or faults[0] < 0 or faults[-1] >= n:

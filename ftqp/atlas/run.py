@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validation import count as whole_number
 from ..errors import ClusterError, InputError, UnknownNameError
 from . import store
 from .measures import Task, evaluate
@@ -227,6 +228,11 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
     count = sample_count(sampler, int(samples), arm.n)
     if int(chunk_size) < 1:
         raise InputError(f"chunk_size must be at least 1, got {chunk_size}")
+    if workers is not None:
+        whole_number(workers, "workers", 1)
+    if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and np.isfinite(timeout)
+            and timeout > 0):
+        raise InputError(f"timeout must be a finite number of seconds above 0, got {timeout!r}")
     meta = store.metadata(arm, task, sampler.value, int(samples), count, int(seed), int(chunk_size))
     try:
         import dask.array as da

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..backends import registry
 from ..errors import InfeasibleBoundsError, InputError, SolverError
 from .base import Controller, StepState
 from .mpc_layouts import LAYOUTS, Horizon
@@ -131,6 +132,9 @@ class MPCController(Controller):
         self.layout = pick_layout(self.plugin, self.layout)
         if self.jacobian not in JACOBIANS:
             raise InputError(f"unknown mpc jacobian mode {self.jacobian!r}; use one of {JACOBIANS}")
+        if self.options is not None and not isinstance(self.options, dict):
+            raise InputError(f"options must be a dict of CasADi options or None, got {self.options!r}")
+        self.fallback_solver = registry.check(self.fallback_solver)
         self._solvers: dict[tuple, object] = {}
         self._layouts: dict[tuple, object] = {}
         self._greedy = QPController(solver=self.fallback_solver)

@@ -29,6 +29,8 @@ from enum import Enum
 
 import numpy as np
 
+from .._validation import count
+from ..backends import registry
 from ..batch import closed_form_batch
 from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
 from ..limits import Limits
@@ -288,12 +290,15 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
         healthy joint; before any work.
     ftqp.errors.LimitsError
         Limits that are not ``ftqp.Limits``, or sized for another number of joints.
+    ftqp.errors.InputError
+        ``max_steps`` that is not a whole number of at least 0.
+    ftqp.errors.UnknownNameError
+        A ``solver`` that :func:`ftqp.solve` would refuse; before any work.
     """
     J, qd, mask = _check_inputs(J, qd, locked)
     B, _, n = J.shape
-    steps = activeset.max_steps(n) if max_steps is None else int(max_steps)
-    if steps < 0:
-        raise ShapeError(f"max_steps must be at least 0, got {max_steps}")
+    steps = activeset.max_steps(n) if max_steps is None else count(max_steps, "max_steps")
+    solver = registry.check(solver)
     limits = _limits_list(limits, B, n)
     lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
     healthy = ~mask
