@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftqp.qp import activeset
+from ftqp.qp import activeset, multipliers
 from ftqp.qp.batch_certificate import FaceStack, Members, check
 from ftqp.qp.scaling import Scaling
 
@@ -31,9 +31,9 @@ def _scalar(pr, act, frozen):
     x = np.minimum(np.maximum(p, pr.lb), pr.ub)
     held = act != 0
     w = pr.J.dot(x) - pr.b
-    release, _, strong, P, d, violation = activeset._stage1(pr, x, act, w, face, held, frozen)
+    release, _, strong, P, d, violation = multipliers.stage1(pr, x, act, w, face, held, frozen)
     if release is None:
-        release, _, _, violation2 = activeset._stage2(pr, x, act, held, face, strong, P, d, frozen)
+        release, _, _, violation2 = multipliers.stage2(pr, x, act, held, face, strong, P, d, frozen)
         violation = violation2 if release is not None else max(violation, violation2)
     return x, release, violation
 

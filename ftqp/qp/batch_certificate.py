@@ -1,6 +1,6 @@
 """ftqp's certificate (:mod:`ftqp.qp.activeset`) for a stack of problems at once, and the face solves it needs.
 
-The scalar certificate, :func:`ftqp.qp.activeset._stage1` and ``_stage2``,
+The scalar certificate, :func:`ftqp.qp.multipliers.stage1` and ``stage2``,
 decides for one problem whether a point on a face of the box is the
 lexicographic optimum, or which held joint to release. :func:`check` makes
 the same decision, with the same formulas and tolerances, for ``C``
@@ -292,7 +292,7 @@ def _argmax_release(wrong: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def _stage1(mem: Members, face: FaceStack, x, act, w, held, frozen):
-    """:func:`ftqp.qp.activeset._stage1` per member: ``(release, strong, d, violation)``.
+    """:func:`ftqp.qp.multipliers.stage1` per member: ``(release, strong, d, violation)``.
 
     ``d`` is computed for every member here (the scalar code computes it only past its two shortcuts; the
     decisions are the same).
@@ -324,7 +324,7 @@ def _stage1(mem: Members, face: FaceStack, x, act, w, held, frozen):
 
 
 def _stage2(mem: Members, face: FaceStack, x, act, held, strong, d, frozen):
-    """:func:`ftqp.qp.activeset._stage2` per member: ``(release, undecided, violation)``."""
+    """:func:`ftqp.qp.multipliers.stage2` per member: ``(release, undecided, violation)``."""
     free = mem.healthy & ~held
     u_F = np.where(free, x, 0.0)
     nu = -face.dual(u_F)

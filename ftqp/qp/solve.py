@@ -13,39 +13,22 @@ certified, ftqp's active-set method answers from a cold start (unless
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
 from ..backends import registry
-from ..backends.base import Backend, iterations_of, status_of
-from ..closed_form import safe_norm
-from ..errors import InputError, ShapeError, SolverError
+from ..backends.base import Backend, status_of
+from ..errors import InputError, ShapeError
 from ..limits import Limits
 from . import activeset, kkt
 from .linalg import Face
 from .problem import QPProblem, build, stage1_problem, stage2_problem
-from .result import Attempt, QPResult, StageResult, Status
+from .records import HIERARCHICAL, SETTLED, Run, make_result, stage1_record, stage2_record
+from .result import Attempt, QPResult, Status
 from .scaling import Scaling
-
-_ACTIVE_NAMES = {-1: "lower", 0: None, 1: "upper"}
 
 _all = np.logical_and.reduce
 """``all`` without ``ndarray.all``'s Python wrapper (the hot path)."""
-
-SETTLED = "settled by the certificate of stage 1's point (no solver call)"
-"""Stage 2's status when stage 1's certified point is already the lexicographic optimum."""
-
-HIERARCHICAL = "solved with stage 1 in one hierarchical call, then certified (no solver call of its own)"
-"""Stage 2's status when the backend solved both stages in one call (:meth:`DAQPBackend.solve_lexicographic`)."""
-
-FAR_BOUND = 1e9
-"""Bounds beyond ``FAR_BOUND`` times the problem's velocity scale on the side away from 0 reach backends as infinite.
-
-Some solvers fail on very wide finite bounds; the certificate enforces every bound as given.
-"""
-
 
 def _check_time_limit(time_limit) -> float | None:
     if time_limit is None:
@@ -59,186 +42,31 @@ def _check_time_limit(time_limit) -> float | None:
     return seconds
 
 
-@dataclass
-class _Run:
-    """One call of :func:`solve_problem`: the problem, normalised, and what the call asked for."""
-
-    prob: QPProblem
-    scaling: Scaling
-    J: np.ndarray
-    b: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-    backend: Backend
-    u0: np.ndarray | None
-    polish: bool
-    strict: bool
-    verbose: bool
-    time_limit: float | None
-    t1: float
-
-    def backend_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lb, ub = self.lb, self.ub
-        # The ufuncs' reduce, not ndarray.min/max, whose Python wrappers cost more than the reduction here.
-        if lb.size and np.minimum.reduce(lb) < -FAR_BOUND:
-            lb = np.where(lb < -FAR_BOUND, -np.inf, lb)
-        if ub.size and np.maximum.reduce(ub) > FAR_BOUND:
-            ub = np.where(ub > FAR_BOUND, np.inf, ub)
-        return lb, ub
-
-    def call(self, problem, initvals, stage: str, attempts: list[Attempt]):
-        """The backend's answer to a normalised ``problem``, or None (recorded in ``attempts``) when it failed."""
-        t = time.perf_counter()
-        out = self.backend.solve(problem, initvals=initvals, verbose=self.verbose, time_limit=self.time_limit)
-        elapsed = time.perf_counter() - t
-        status = status_of(out)
-        if out.found and out.x is not None and np.shape(out.x) != problem.q.shape:
-            status = f"an answer of shape {np.shape(out.x)} for {problem.q.shape[0]} variables"
-        elif out.found and out.x is not None and not np.isfinite(out.x).all():
-            status = f"a non-finite answer ({status})"
-        elif out.found and out.x is not None:
-            return out, elapsed
-        attempts.append(Attempt(self.backend.name, f"failed on {stage}: {status}"))
-        if self.strict:
-            raise SolverError(
-                f"{self.backend.name} failed on {stage}: {status}",
-                problem=problem, solver=self.backend.name, status=status, solution=out,
-            )
-        return None, elapsed
-        return out, elapsed
-
-    # Physical units from normalised ones (exact: powers of two).
-    def u(self, u_n: np.ndarray) -> np.ndarray:
-        return u_n * self.scaling.velocity
-
-    def w(self, w_n: np.ndarray) -> np.ndarray:
-        return w_n * (self.scaling.jacobian * self.scaling.velocity)
-
-
-def _result(run: _Run, u_H, act, status: Status, stages, attempts, answered_by: str, fast: bool = False):
-    prob = run.prob
-    # Every path hands over a point inside the box (clipped in normalised units, and the scalings are exact).
-    healthy, locked = prob.index
-    u = np.zeros(prob.n)
-    u[healthy] = u_H
-    qd_after = prob.qd + u
-    qd_after[locked] = 0.0
-    jump = prob.J_H.dot(u_H) - prob.b
-    active: list = [None] * prob.n
-    for k, a in zip(prob.healthy, act.tolist(), strict=True):
-        active[k] = _ACTIVE_NAMES[a]
-    return QPResult(
-        u=u,
-        qd_after=qd_after,
-        jump=jump,
-        jump_norm=safe_norm(jump),
-        active=active,
-        solver=run.backend.name,
-        status=status,
-        fast_path=fast,
-        method=prob.method,
-        build_time=prob.build_time,
-        solve_time=time.perf_counter() - run.t1,
-        stages=tuple(stages),
-        problem=prob,
-        attempts=tuple(attempts),
-        answered_by=answered_by,
-    )
-
-
-def _stage1_arrays(run: _Run, out, point: activeset.Certified | None, u_n) -> tuple:
-    """``(x_solver, x, y, z_box)`` of stage 1 (or the weighted QP) in physical units."""
-    h = run.J.shape[1]
-    u = run.u(u_n if point is None else point.u)
-    x = np.concatenate([u, run.prob.J_H.dot(u) - run.prob.b])
-    x_solver = None
-    if out is not None:
-        x_solver = np.concatenate([run.u(out.x[:h]), run.w(out.x[h:])])
-    z_box = None
-    if point is not None:
-        factor = run.scaling.jacobian * run.scaling.jacobian * run.scaling.velocity
-        if factor < 1e300:
-            z_box = point.z1 * factor
-        else:
-            with np.errstate(over="ignore", invalid="ignore"):  # beyond the float range (a Jacobian of 1e155)
-                z_box = point.z1 * factor
-    return x_solver, x, x[h:] if point is not None else None, z_box
-
-
-def _stage1_result(run: _Run, name: str, out, elapsed, point: activeset.Certified | None, u_n) -> StageResult:
-    """Stage 1 (or the weighted QP): the backend's answer and ftqp's point (arrays formed when first read)."""
-    prob = run.prob
-    return StageResult(
-        name=name,
-        _problem=lambda: prob.stage1,
-        found=out is not None,
-        status=status_of(out) if out is not None else "not called",
-        iterations=iterations_of(out) if out is not None else None,
-        solve_time=elapsed,
-        _arrays=partial(_stage1_arrays, run, out, point, u_n),
-        polished=point is not None,
-        steps=0 if point is None else point.steps,
-        dual_violation=0.0 if point is None else point.dual_violation,
-        solver_called=out is not None,
-    )
-
-
-def _stage2_arrays(run: _Run, out, point: activeset.Certified | None, u_n) -> tuple:
-    """``(x_solver, x, y, z_box)`` of stage 2 in physical units."""
-    s = run.scaling
-    certified = point is not None and point.lexicographic
-    return (
-        run.u(out.x) if out is not None else None,
-        run.u(u_n if point is None else point.u),
-        point.nu * (s.velocity / s.jacobian) if certified else None,
-        point.z2 * s.velocity if certified else None,
-    )
-
-
-def _stage2_result(run: _Run, out, elapsed, point: activeset.Certified | None, u_n,
-                   settled: str = SETTLED) -> StageResult:
-    """Stage 2; ``out is None`` when no solver call of its own was needed (arrays formed when first read)."""
-    arrays = partial(_stage2_arrays, run, out, point, u_n)
-    return StageResult(
-        name="stage2",
-        _problem=lambda: run.prob.stage2(arrays()[1]),
-        found=True,
-        status=status_of(out) if out is not None else settled,
-        iterations=iterations_of(out) if out is not None else 0,
-        solve_time=elapsed,
-        _arrays=arrays,
-        polished=point is not None and point.lexicographic,
-        steps=0 if point is None else point.steps,
-        dual_violation=0.0 if point is None else point.dual_violation,
-        solver_called=out is not None,
-    )
-
-
-def _fast_path(run: _Run) -> QPResult | None:
+def _fast_path(run: Run) -> QPResult | None:
     """The closed form ``pinv(J_H) b`` (Eq. 56), when it lies within the bounds: the exact lexicographic optimum."""
     u_n = Face(run.J, 0.0).solve(run.b)
     if _all(u_n >= run.lb) and _all(u_n <= run.ub):
         u = run.u(u_n)
-        return _result(run, u, run.prob.active(u), Status.OPTIMAL, (), (), "closed form", fast=True)
+        return make_result(run, u, run.prob.active(u), Status.OPTIMAL, (), (), "closed form", fast=True)
     return None
 
 
-def _fallback(run: _Run, attempts: list[Attempt], stages: list, lam: float = 0.0) -> QPResult:
+def _fallback(run: Run, attempts: list[Attempt], stages: list, lam: float = 0.0) -> QPResult:
     """ftqp's active-set method from the clipped closed form: the last resort, which certifies or says it cannot."""
     x0, act0 = activeset.cold_start(run.J, run.b, run.lb, run.ub, lam)
     point = activeset.solve(run.J, run.b, run.lb, run.ub, act0, x0, lam=lam, norms=run.scaling.norms)
     if point is None:
         attempts.append(Attempt("ftqp", f"not certified after {activeset.max_steps(run.J.shape[1])} steps"))
-        return _result(run, run.u(x0), act0, Status.UNCERTIFIED, stages, attempts, "ftqp")
+        return make_result(run, run.u(x0), act0, Status.UNCERTIFIED, stages, attempts, "ftqp")
     attempts.append(Attempt("ftqp", "certified"))
     name = "weighted" if lam else "stage1"
-    stages = [_stage1_result(run, name, None, 0.0, point, point.u)]
+    stages = [stage1_record(run, name, None, 0.0, point, point.u)]
     if not lam:
-        stages.append(_stage2_result(run, None, 0.0, point, point.u))
-    return _result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, "ftqp")
+        stages.append(stage2_record(run, None, 0.0, point, point.u))
+    return make_result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, "ftqp")
 
 
-def _polish(run: _Run, x_n, z_box, lam: float = 0.0) -> activeset.Certified | None:
+def _polish(run: Run, x_n, z_box, lam: float = 0.0) -> activeset.Certified | None:
     """ftqp's active-set steps from a backend's answer (few under ``strict``, else as many as it takes)."""
     # Under strict, the few steps allowed need the best guess; otherwise the method gets there from any guess.
     act = activeset.guess_active(x_n, run.lb, run.ub, z_box if run.strict else None)
@@ -246,13 +74,13 @@ def _polish(run: _Run, x_n, z_box, lam: float = 0.0) -> activeset.Certified | No
     return activeset.solve(run.J, run.b, run.lb, run.ub, act, x_n, lam=lam, steps=steps, norms=run.scaling.norms)
 
 
-def _raw_verdict(run: _Run, u_n) -> Status:
+def _raw_verdict(run: Run, u_n) -> Status:
     """The status of an unpolished answer: optimal only if the certificate holds for it as it is."""
     verdict = kkt.certify(run.J, run.b, run.lb, run.ub, u_n)
     return Status.OPTIMAL if verdict.certified else Status.UNCERTIFIED
 
 
-def _hierarchical(run: _Run, attempts: list[Attempt]) -> QPResult | None:
+def _hierarchical(run: Run, attempts: list[Attempt]) -> QPResult | None:
     """Both stages in one backend call, polished and certified; None when the call failed or did not certify."""
     lb, ub = run.backend_bounds()
     t = time.perf_counter()
@@ -267,12 +95,12 @@ def _hierarchical(run: _Run, attempts: list[Attempt]) -> QPResult | None:
         attempts.append(Attempt(run.backend.name, "not certified (both stages in one call)"))
         return None
     attempts.append(Attempt(run.backend.name, "certified"))
-    stages = (_stage1_result(run, "stage1", out, elapsed, point, x),
-              _stage2_result(run, None, 0.0, point, x, HIERARCHICAL))
-    return _result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
+    stages = (stage1_record(run, "stage1", out, elapsed, point, x),
+              stage2_record(run, None, 0.0, point, x, HIERARCHICAL))
+    return make_result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
 
 
-def _lexicographic(run: _Run) -> QPResult:
+def _lexicographic(run: Run) -> QPResult:
     """Stage 1 on the backend; its answer polished and certified for both stages, or stage 2 on the backend too.
 
     A backend that solves both stages in one call (``solve_lexicographic``) is asked that first, when polishing.
@@ -291,15 +119,15 @@ def _lexicographic(run: _Run) -> QPResult:
         point = _polish(run, x1, out1.z_box) if run.polish else None
         if point is not None:
             attempts.append(Attempt(run.backend.name, "certified"))
-            stages = (_stage1_result(run, "stage1", out1, el1, point, x1), _stage2_result(run, None, 0.0, point, x1))
-            return _result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
+            stages = (stage1_record(run, "stage1", out1, el1, point, x1), stage2_record(run, None, 0.0, point, x1))
+            return make_result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
         result = _two_stages(run, out1, el1, attempts)
         if result is not None:
             return result
     return _fallback(run, attempts, [])
 
 
-def _two_stages(run: _Run, out1, el1, attempts: list[Attempt]) -> QPResult | None:
+def _two_stages(run: Run, out1, el1, attempts: list[Attempt]) -> QPResult | None:
     """Stage 2 on the backend too (``polish=False``, or a polished stage 1 that ``strict`` could not certify)."""
     h = run.J.shape[1]
     u1 = np.minimum(np.maximum(out1.x[:h], run.lb), run.ub)
@@ -317,11 +145,11 @@ def _two_stages(run: _Run, out1, el1, attempts: list[Attempt]) -> QPResult | Non
     attempts.append(Attempt(run.backend.name, "certified" if status is Status.OPTIMAL else "not certified"))
     u_n = u2 if point is None else point.u
     act = point.active if point is not None else activeset.guess_active(u2, run.lb, run.ub)
-    stages = (_stage1_result(run, "stage1", out1, el1, None, u1), _stage2_result(run, out2, el2, point, u2))
-    return _result(run, run.u(u_n), act, status, stages, attempts, run.backend.name)
+    stages = (stage1_record(run, "stage1", out1, el1, None, u1), stage2_record(run, out2, el2, point, u2))
+    return make_result(run, run.u(u_n), act, status, stages, attempts, run.backend.name)
 
 
-def _weighted(run: _Run) -> QPResult:
+def _weighted(run: Run) -> QPResult:
     """The weighted QP on the backend, polished and certified; the fallback when it fails."""
     h = run.J.shape[1]
     attempts: list[Attempt] = []
@@ -334,13 +162,13 @@ def _weighted(run: _Run) -> QPResult:
         point = _polish(run, x, out.z_box, lam) if run.polish else None
         if point is not None:
             attempts.append(Attempt(run.backend.name, "certified"))
-            stages = (_stage1_result(run, "weighted", out, el, point, x),)
-            return _result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
+            stages = (stage1_record(run, "weighted", out, el, point, x),)
+            return make_result(run, run.u(point.u), point.active, Status.OPTIMAL, stages, attempts, run.backend.name)
         attempts.append(Attempt(run.backend.name, "not certified"))
         if run.strict:
-            stages = (_stage1_result(run, "weighted", out, el, None, x),)
+            stages = (stage1_record(run, "weighted", out, el, None, x),)
             act = activeset.guess_active(x, run.lb, run.ub)
-            return _result(run, run.u(x), act, Status.UNCERTIFIED, stages, attempts, run.backend.name)
+            return make_result(run, run.u(x), act, Status.UNCERTIFIED, stages, attempts, run.backend.name)
     return _fallback(run, attempts, [], lam)
 
 
@@ -447,7 +275,7 @@ def solve_problem(
     time_limit = _check_time_limit(time_limit)
     scaling = Scaling.of(prob.J_H, prob.b, prob.lb, prob.ub)
     J, b, lb, ub = scaling.problem(prob.J_H, prob.b, prob.lb, prob.ub)
-    run = _Run(prob, scaling, J, b, lb, ub, backend, _warm_start(prob, initvals, backend, scaling), polish,
+    run = Run(prob, scaling, J, b, lb, ub, backend, _warm_start(prob, initvals, backend, scaling), polish,
                strict, verbose, time_limit, t1)
     if prob.method == "weighted":
         return _weighted(run)
