@@ -111,6 +111,13 @@ def panda_cases(configs: int, seed: int = 7, active: bool = True):
     return cases
 
 
+def _fault_data(J, qd, locked, limits):
+    """What a user of the bare solvers derives from a fault: healthy joints, ``J_H``, ``b`` (m/s), the box (rad/s)."""
+    healthy = [k for k in range(J.shape[1]) if k not in locked]
+    lb, ub = limits.bounds(qd, healthy)
+    return healthy, J[:, healthy], J[:, locked] @ qd[locked], lb, ub
+
+
 class DirectDAQP:
     """The two lexicographic stages called on ``daqp.solve`` directly (the baseline of the overhead).
 
@@ -145,10 +152,7 @@ class DirectDAQP:
 
     def __call__(self, J, qd, locked, limits):
         n = J.shape[1]
-        healthy = [k for k in range(n) if k not in locked]
-        J_H = J[:, healthy]
-        b = J[:, locked] @ qd[locked]
-        lb, ub = limits.bounds(qd, healthy)
+        healthy, J_H, b, lb, ub = _fault_data(J, qd, locked, limits)
         m, h = J_H.shape
         H1, f1, sense1, H2, f2, sense2, minus_eye = self._constants(h, m)
         big = self.BIG
@@ -187,10 +191,7 @@ class Pipeline:
 
     def __call__(self, J, qd, locked, limits):
         n = J.shape[1]
-        healthy = [k for k in range(n) if k not in locked]
-        J_H = J[:, healthy]
-        b = J[:, locked] @ qd[locked]
-        lb, ub = limits.bounds(qd, healthy)
+        healthy, J_H, b, lb, ub = _fault_data(J, qd, locked, limits)
         h = J_H.shape[1]
         u1 = self._qpsolvers.solve_ls(J_H, b, lb=lb, ub=ub, solver="daqp")
         if u1 is None:
