@@ -10,11 +10,14 @@ docs/models.md lists them all.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from .arms import robots as _robots
 from .arms.robots import ROBOTS as ROBOTS  # re-exported: ftqp.models.ROBOTS, robot, from_urdf
-from .arms.robots import robot as robot
 from .arms.urdf import from_urdf as from_urdf
+from .errors import UnknownNameError
 from .kinematics import DHArm
 
 PAPER_LINK_LENGTHS = (0.45, 0.32, 0.18, 0.12, 0.08)
@@ -307,10 +310,19 @@ MODELS = {
 """Every built-in model by name."""
 
 
+@functools.wraps(_robots.robot)
+def robot(name: str, *, qdd_max=None):
+    # The hint lives here, not in ftqp.arms.robots, so that the arms package never imports this module.
+    try:
+        return _robots.robot(name, qdd_max=qdd_max)
+    except UnknownNameError as error:
+        if isinstance(name, str) and name in MODELS:
+            raise UnknownNameError(f"{error}; {name!r} is a DH table: models.get({name!r})") from None
+        raise
+
+
 def get(name: str) -> DHArm:
     """A built-in model by name (a key of :data:`MODELS`)."""
-    from .errors import UnknownNameError
-
     if isinstance(name, str) and name in MODELS:
         return MODELS[name]()
     hint = f" ({name!r} is a URDF robot: models.robot({name!r}))" if isinstance(name, str) and name in ROBOTS else ""
@@ -335,7 +347,7 @@ def load(spec: str, tip: str | None = None):
     ftqp.errors.InputError
         ``urdf:PATH`` without ``tip``, or ``tip`` with a named arm.
     """
-    from .errors import InputError, UnknownNameError
+    from .errors import InputError
 
     if isinstance(spec, str) and spec.startswith(URDF_PREFIX):
         if not tip:

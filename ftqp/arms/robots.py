@@ -124,10 +124,7 @@ def robot(name: str, *, qdd_max=None) -> URDFArm:
     try:
         spec = ROBOTS[name]
     except (KeyError, TypeError):
-        from ..models import MODELS
-
-        hint = f"; {name!r} is a DH table: models.get({name!r})" if isinstance(name, str) and name in MODELS else ""
-        raise UnknownNameError(f"unknown robot {name!r}; named robots: {', '.join(sorted(ROBOTS))}{hint}") from None
+        raise UnknownNameError(f"unknown robot {name!r}; named robots: {', '.join(sorted(ROBOTS))}") from None
     return from_urdf(spec.file(), tip=spec.tip, base=spec.base, name=spec.name,
                      qdd_max=spec.qdd_max if qdd_max is None else qdd_max)
 
