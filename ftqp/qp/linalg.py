@@ -33,24 +33,25 @@ the rank.
 
 
 def _well_conditioned(G: np.ndarray, L: np.ndarray, scale: float) -> bool:
-    """Whether ``lambda_min(G) > max(tr(G), scale^2) / GRAM_COND_LIMIT`` provably holds, for SPD ``G = L L^T``.
+    """Whether ``lambda_min(G) > max(tr(G), scale^2) / GRAM_COND_LIMIT`` provably holds, for ``G = L L^T``.
+
+    ``L`` is the Cholesky factor that LAPACK's ``dpotrf`` returned with ``info = 0`` (a positive diagonal).
 
     ``cond(G) <= tr(G) (tr(G) / (p - 1))^(p - 1) / det(G)`` (AM-GM on the
     other eigenvalues), so ``lambda_min >= lambda_max / cond >= tr(G) / (p
     cond_bound)``; exact for ``p = 1``. On Python floats: at p <= 12, numpy's
     per-call cost would dominate.
     """
-    p = G.shape[0]
-    d = L.diagonal().tolist()
-    if min(d) <= 0.0:
-        return False
+    d = L.diagonal().tolist()  # positive: dpotrf succeeded
+    p = len(d)
     tr = math.fsum(G.diagonal().tolist())
     if p == 1:
         lower = tr
     else:
         log_det = 2.0 * math.fsum(map(math.log, d))
         log_bound = math.log(tr) + (p - 1) * math.log(tr / (p - 1)) - log_det
-        lower = tr / (p * math.exp(min(log_bound, 700.0)))
+        bound = math.exp(min(log_bound, 700.0))  # pragma: no mutate (the clamp only avoids OverflowError)
+        lower = tr / (p * bound)
     return lower * GRAM_COND_LIMIT > max(tr, scale * scale)
 
 
@@ -75,23 +76,23 @@ class Face:
         self.J = J_F
         self.lam = lam
         m, k = J_F.shape
-        self.fat = k >= m
+        self.fat = k >= m  # pragma: no mutate (k = m reaches Cholesky only with lam > 0: both Gram matrices are m x m)
         self.chol = None
-        self.U = self.s = self.Vt = None
+        self.U = self.s = self.Vt = None  # pragma: no mutate (read only on the SVD route, which sets them)
         self._v = None
         if k == 0:
             self.rank = 0
             return
         # A square or skinny face of a lexicographic problem goes to the SVD at once: its Gram matrix J^T J
         # squares the condition number, and at these sizes the SVD costs about what Cholesky and its check do.
-        if lam or (self.fat and k > m):
+        if lam or k > m:
             G = J_F.dot(J_F.T) if self.fat else J_F.T.dot(J_F)
             if lam:
                 G[np.diag_indices_from(G)] += lam
-            L, info = dpotrf(G, lower=1, clean=1)
+            L, info = dpotrf(G, lower=1)
             if info == 0 and (lam or _well_conditioned(G, L, scale)):
                 self.chol = L
-                self.rank = G.shape[0] if not lam else min(m, k)
+                self.rank = min(m, k)
                 return
         U, s, Vt = thin_svd(J_F)
         tol = default_rtol(m, k) * max(float(s[0]), scale)
@@ -126,14 +127,12 @@ class Face:
             else:
                 v += self._gram_solve(r - J.dot(J.T.dot(v)))
                 if r.ndim == 1:
-                    self._v = v
+                    self._v = v  # pragma: no mutate (a cache: solution_dual computes the same v without it)
             return J.T.dot(v)
-        # Skinny: the (corrected) semi-normal equations, refined once.
+        # Skinny (only a weighted face: a lexicographic one takes the SVD): the (corrected) semi-normal
+        # equations, refined once.
         u = self._gram_solve(J.T.dot(r))
-        if self.lam:
-            u += self._gram_solve(J.T @ (r - J @ u) - self.lam * u)
-        else:
-            u += self._gram_solve(J.T.dot(r - J.dot(u)))
+        u += self._gram_solve(J.T @ (r - J @ u) - self.lam * u)
         return u
 
     @property
@@ -161,9 +160,7 @@ class Face:
             return np.zeros(J.shape[0])
         if self.chol is None:
             return self.U.dot(self.Vt.dot(v) / self.s)
-        if self.fat:
-            return self._gram_solve(J.dot(v))
-        return J.dot(self._gram_solve(v))
+        return self._gram_solve(J.dot(v))  # with lam = 0 only a fat face takes Cholesky
 
 
 __all__ = ["GRAM_COND_LIMIT", "Face"]
