@@ -20,6 +20,14 @@ from .errors import (
 )
 
 
+def brief(value, limit: int = 80) -> str:
+    """A one-line description of ``value`` for an error message: an array's shape and dtype, else a short repr."""
+    if isinstance(value, np.ndarray) and value.size > 8:
+        return f"an array of shape {value.shape} and dtype {value.dtype}"
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def as_float_array(value, name: str, ndim: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float64 array with ``ndim`` dimensions."""
     try:
@@ -31,12 +39,23 @@ def as_float_array(value, name: str, ndim: int | None = None) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         if isinstance(exc, InputError):
             raise
-        raise ShapeError(f"{name} must be a numeric array, got {value!r}") from exc
+        raise ShapeError(f"{name} must be a numeric array, got {brief(value)}") from exc
     if ndim is not None and arr.ndim != ndim:
         raise ShapeError(f"{name} must be {ndim}-D, got shape {arr.shape}")
     if not np.isfinite(arr).all():  # the method: np.all's dispatch costs more than the check at this size
         raise NonFiniteError(f"{name} contains NaN or inf")
     return arr
+
+
+def as_mask(value, name: str) -> np.ndarray:
+    """``value`` as a boolean array (``ShapeError`` for another dtype, or nested sequences of mixed lengths)."""
+    try:
+        mask = np.asarray(value)
+    except ValueError:
+        raise ShapeError(f"{name} must be a boolean array of one shape, got sequences of mixed lengths") from None
+    if mask.dtype != bool:
+        raise ShapeError(f"{name} must be a boolean mask of shape (B, n), got dtype {mask.dtype}")
+    return mask
 
 
 def as_vector(value, name: str, length: int | None = None) -> np.ndarray:
@@ -80,12 +99,12 @@ def joint_indices(locked, n: int, *, allow_all: bool = False) -> tuple[int, ...]
         if isinstance(locked, Integral) and not isinstance(locked, bool):
             locked = [locked]
         else:
-            raise JointIndexError(f"locked must be a sequence of joint indices, got {locked!r}")
+            raise JointIndexError(f"locked must be a sequence of joint indices, got {brief(locked)}")
     items = list(np.asarray(locked).ravel()) if isinstance(locked, np.ndarray) else list(locked)
     out = []
     for k in items:
         if isinstance(k, (bool, np.bool_)) or not isinstance(k, Integral | np.integer):
-            raise JointIndexError(f"joint indices must be integers, got {k!r} in {items!r}")
+            raise JointIndexError(f"joint indices must be integers, got {brief(k)} in {brief(items)}")
         k = int(k)
         if not 0 <= k < n:
             raise JointIndexError(
@@ -93,7 +112,7 @@ def joint_indices(locked, n: int, *, allow_all: bool = False) -> tuple[int, ...]
             )
         out.append(k)
     if len(set(out)) != len(out):
-        raise JointIndexError(f"joint indices are repeated: {items!r}")
+        raise JointIndexError(f"joint indices are repeated: {brief(items)}")
     if not allow_all and len(out) == n:
         raise AllJointsLockedError(
             f"all {n} joints are locked: no healthy joint is left to compensate"
@@ -104,5 +123,5 @@ def joint_indices(locked, n: int, *, allow_all: bool = False) -> tuple[int, ...]
 def count(value, name: str, minimum: int = 0) -> int:
     """``value`` as a whole number of at least ``minimum`` (bools, floats, strings and NaN refused)."""
     if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
-        raise InputError(f"{name} must be a whole number of at least {minimum}, got {value!r}")
+        raise InputError(f"{name} must be a whole number of at least {minimum}, got {brief(value)}")
     return int(value)

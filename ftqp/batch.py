@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_float_array
+from ._validation import as_float_array, as_mask
 from .closed_form import check_rtol
 from .errors import AllJointsLockedError, ShapeError
 
@@ -30,6 +30,27 @@ The estimate ``tr(G) (tr(G) / (m - 1))^(m - 1) / det(G)`` is never below the
 true condition number, so a member on this route has ``cond(Jz) < 1e5``; one
 refinement step then leaves a relative error near ``(cond(G) eps)^2``.
 """
+
+
+def row_norms(x: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
+    """``||x[i]||_2`` per row of ``x`` (B, k), without overflow or underflow (as :func:`ftqp.closed_form.safe_norm`).
+
+    ``norms``, the plain ``sqrt(sum x^2)`` if already computed. Rows whose squares leave the
+    floating-point range (norms beyond 1e145 or below 1e-145: velocities of 1e160 rad/s give an
+    infinite sum, of 1e-160 a subnormal one) are computed again scaled by their largest entry.
+    """
+    if norms is None:
+        norms = np.sqrt(np.einsum("ck,ck->c", x, x))
+    odd = np.flatnonzero(~((norms > 1e-145) & (norms < 1e145)))
+    if odd.size:
+        part = x[odd]
+        with np.errstate(invalid="ignore"):
+            big = np.abs(part).max(axis=1) if part.shape[1] else np.zeros(odd.size)
+            scaled = part / np.where(big > 0, big, 1.0)[:, None]
+            again = np.sqrt(np.einsum("ck,ck->c", scaled, scaled)) * big
+        norms = norms.copy()
+        norms[odd] = np.where(np.isfinite(big), again, norms[odd])
+    return norms
 
 
 @dataclass(frozen=True)
@@ -208,11 +229,17 @@ def _svd_route(Jz, mask, b, rtol):
         g = np.flatnonzero(n_healthy == k)
         cols = healthy_first[g, :k]
         J_H = np.take_along_axis(Jz[g], cols[:, None, :], axis=2)
+        b_g = b[g]
+        big = np.abs(J_H).max(axis=(1, 2)) if J_H.size else np.zeros(g.size)
+        if np.any(big > 2.0**900):
+            # Near the end of the range the singular values overflow: the same answer from J_H and b times 2^-k.
+            c = np.where(big > 2.0**900, np.ldexp(1.0, -np.frexp(big)[1]), 1.0)
+            J_H, b_g = J_H * c[:, None, None], b_g * c[:, None]
         U, s, Vt = np.linalg.svd(J_H, full_matrices=False)
         smax = s[:, :1]
         keep = (s > rtol[g, None] * smax) & (smax > 0)
         inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-        coef = np.einsum("bij,bi->bj", U, b[g]) * inv_s
+        coef = np.einsum("bij,bi->bj", U, b_g) * inv_s
         u_g = np.zeros((g.size, n))
         np.put_along_axis(u_g, cols, np.einsum("bij,bi->bj", Vt, coef), axis=1)
         u[g] = u_g
@@ -256,9 +283,7 @@ def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchRes
     qd = as_float_array(qd, "qd", ndim=2)
     if rtol is not None:
         rtol = check_rtol(rtol)
-    mask = np.asarray(locked_mask)
-    if mask.dtype != bool:
-        raise ShapeError(f"locked_mask must be a boolean array, got dtype {mask.dtype}")
+    mask = as_mask(locked_mask, "locked_mask")
     B, m, n = J.shape
     if qd.shape != (B, n) or mask.shape != (B, n):
         raise ShapeError(
@@ -309,20 +334,22 @@ def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchRes
         )
         u_rest, rank[rest] = _svd_route(Jz_rest, mask[rest], b[rest], rtol_rest)
         u[rest] = np.where(mask[rest], 0.0, u_rest)
-    if m > 3:
-        jump = np.einsum("bij,bj->bi", Jz, u) - b
-        jump_norm = np.linalg.norm(jump, axis=1)
-        qd_after = np.where(mask, 0.0, qd + u)
-    elif rest.size:
-        jump[rest] = np.einsum("bij,bj->bi", Jz_rest, u[rest]) - b[rest]
-        jump_norm[rest] = np.linalg.norm(jump[rest], axis=1)
-        qd_after[rest] = np.where(mask[rest], 0.0, qd[rest] + u[rest])
+    # Norms whose squares overflow are computed again by row_norms.
+    with np.errstate(over="ignore"):
+        if m > 3:
+            jump = np.einsum("bij,bj->bi", Jz, u) - b
+            jump_norm = np.linalg.norm(jump, axis=1)
+            qd_after = np.where(mask, 0.0, qd + u)
+        elif rest.size:
+            jump[rest] = np.einsum("bij,bj->bi", Jz_rest, u[rest]) - b[rest]
+            jump_norm[rest] = np.linalg.norm(jump[rest], axis=1)
+            qd_after[rest] = np.where(mask[rest], 0.0, qd[rest] + u[rest])
 
     return BatchResult(
         u=u,
         qd_after=qd_after,
         jump=jump,
-        jump_norm=jump_norm,
+        jump_norm=row_norms(jump, jump_norm),
         lost_contribution=b,
         rank=rank,
         n_healthy=n_healthy,

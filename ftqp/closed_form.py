@@ -95,6 +95,10 @@ def solve_pinv(J_H: np.ndarray, b: np.ndarray, rtol: float | None = None) -> tup
     if rtol is None:
         rtol = default_rtol(*J_H.shape)
     U, s, Vt = thin_svd(J_H)
+    if s.size and not s[0] < math.inf:
+        # ||J_H|| beyond the floating-point range: the same answer from J_H and b scaled by a power of two (exact).
+        c = math.ldexp(1.0, -math.frexp(float(np.max(np.abs(J_H))))[1])
+        return solve_pinv(J_H * c, b * c, rtol)
     # A zero J_H has s[0] = 0 and no s > 0: rank 0.
     rank = int(np.count_nonzero(s > rtol * s[0])) if s.size else 0
     u = Vt[:rank].T @ ((U[:, :rank].T @ b) / s[:rank])
@@ -110,6 +114,10 @@ def solve_qr(J_H: np.ndarray, b: np.ndarray, rtol: float) -> tuple[np.ndarray, i
     ``pinv(J_H) = P Z T^{-T} Q_k^T``. For full column rank this is Eq. 52 with
     ``R~^dagger = R~^{-1}``.
     """
+    big = float(np.max(np.abs(J_H), initial=0.0))
+    if big > 2.0**900:  # near the end of the floating-point range: as solve_pinv, scaled by a power of two
+        c = math.ldexp(1.0, -math.frexp(big)[1])
+        return solve_qr(J_H * c, b * c, rtol)
     Q, R, piv = scipy.linalg.qr(J_H, mode="economic", pivoting=True)  # pragma: no mutate (full: unread extra Q, R)
     diag = np.abs(np.diag(R))
     rank = int(np.sum(diag > rtol * diag[0])) if diag.size else 0
@@ -260,16 +268,17 @@ def closed_form(
     rtol = default_rtol(m, len(H)) if rtol is None else check_rtol(rtol)
     solve = solve_pinv if method == "pinv" else solve_qr
 
-    xd = J @ qd
-    b = J[:, S] @ qd[S]
-    u_H, rank = solve(J_H, b if strategy == "compensate" else xd, rtol)
-    if strategy == "restart":
-        u_H = u_H - qd[H]
-    u = np.zeros(n)
-    u[H] = u_H
-    qd_after = np.zeros(n)
-    qd_after[H] = qd[H] + u_H
-    jump = J_H @ u_H - b
+    with np.errstate(over="ignore"):  # products beyond the floating-point range are inf, as they should be
+        xd = J @ qd
+        b = J[:, S] @ qd[S]
+        u_H, rank = solve(J_H, b if strategy == "compensate" else xd, rtol)
+        if strategy == "restart":
+            u_H = u_H - qd[H]
+        u = np.zeros(n)
+        u[H] = u_H
+        qd_after = np.zeros(n)
+        qd_after[H] = qd[H] + u_H
+        jump = J_H @ u_H - b
     jump_norm = safe_norm(jump)
     return MappingResult(
         locked=fault.locked,

@@ -13,7 +13,7 @@ from itertools import combinations
 
 import numpy as np
 
-from ._validation import as_jacobian, as_vector, joint_indices
+from ._validation import as_jacobian, as_vector, count, joint_indices
 from .errors import ShapeError
 
 
@@ -30,7 +30,9 @@ class Fault:
     @classmethod
     def of(cls, n: int, locked) -> Fault:
         """Validate ``locked`` (0-based, distinct, not every joint) for an ``n``-joint arm."""
-        return cls(int(n), joint_indices(locked, int(n)))
+        if type(n) is not int or n < 1:
+            n = count(n, "n", 1)
+        return cls(n, joint_indices(locked, n))
 
     @property
     def healthy(self) -> tuple[int, ...]:
@@ -135,10 +137,11 @@ def fault_sets(n: int, size: int | None = None, max_size: int | None = None) -> 
     tuple of int
         0-based locked joints, ascending.
     """
+    n = count(n, "n", 1)
     if size is not None:
-        sizes = [size]
+        sizes = [count(size, "size", 0)]
     else:
-        sizes = list(range(1, (n - 1 if max_size is None else max_size) + 1))
+        sizes = list(range(1, (n - 1 if max_size is None else count(max_size, "max_size", 0)) + 1))
     for r in sizes:
         if not 1 <= r <= n - 1:
             raise ShapeError(f"fault set size must be in 1..{n - 1} for {n} joints, got {r}")

@@ -30,6 +30,7 @@ from numbers import Integral
 
 import numpy as np
 
+from ._validation import as_vector, brief, joint_indices
 from .conflicts import PRIORITY, BoundConflict, raise_infeasible, settle
 from .errors import LimitsError
 
@@ -50,12 +51,12 @@ def _values(value, name: str, *, finite: bool = False) -> np.ndarray | None:
     try:
         arr = np.asarray(value)
         if arr.dtype.kind == "c":
-            raise LimitsError(f"{name} must be real, got complex values {value!r}")
+            raise LimitsError(f"{name} must be real, got complex values {brief(value)}")
         arr = arr.astype(float)  # pragma: no mutate (equivalent: astype(None) is float64 too); a copy, not the caller's
     except (TypeError, ValueError) as exc:
         if isinstance(exc, LimitsError):
             raise
-        raise LimitsError(f"{name} must be a number or a numeric vector, got {value!r}") from exc
+        raise LimitsError(f"{name} must be a number or a numeric vector, got {brief(value)}") from exc
     if arr.ndim > 1 or arr.size == 0:
         raise LimitsError(f"{name} must be a number or a non-empty 1-D vector (one entry per joint), "
                           f"got shape {arr.shape}")
@@ -72,7 +73,7 @@ def _size(vectors: dict[str, np.ndarray | None], n) -> int:
     lengths = {k: v.shape[0] for k, v in vectors.items() if v is not None and v.ndim == 1}
     if n is not None:
         if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
-            raise LimitsError(f"n must be a positive number of joints, got {n!r}")
+            raise LimitsError(f"n must be a positive number of joints, got {brief(n)}")
         lengths = {"n": int(n), **lengths}
     if not lengths:
         return 0
@@ -222,12 +223,12 @@ class Limits:
     def _check_dt(dt) -> float | None:
         if dt is None:
             return None
-        if isinstance(dt, bool) or np.iscomplexobj(dt):
-            raise LimitsError(f"dt must be a number of seconds, got {dt!r}")
         try:
+            if isinstance(dt, bool) or np.iscomplexobj(dt):
+                raise TypeError("not a real number")
             dt = float(dt)
         except (TypeError, ValueError) as exc:
-            raise LimitsError(f"dt must be a number of seconds, got {dt!r}") from exc
+            raise LimitsError(f"dt must be a number of seconds, got {brief(dt)}") from exc
         if not np.isfinite(dt) or dt <= 0:
             raise LimitsError(f"dt must be a positive, finite number of seconds, got {dt}")
         return dt
@@ -298,6 +299,8 @@ class Limits:
         ftqp.errors.LimitsError
             The arm stores none of the requested limits, or their sizes differ from ``arm.n``.
         """
+        if not all(hasattr(arm, a) for a in ("n", "qd_max", "qdd_max", "q_min", "q_max")):
+            raise LimitsError(f"arm must be an arm with stored limits (ftqp.models), got {brief(arm)}")
         name = getattr(arm, "name", "")
         qd_max = arm.qd_max if velocity else None
         qdd = arm.qdd_max
@@ -349,8 +352,13 @@ class Limits:
     def bounds(self, qd: np.ndarray, healthy=None) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``lb <= u <= ub`` on the correction (rad/s), conflicts settled by :data:`PRIORITY`.
 
-        As :meth:`resolve` without the conflict records.
+        As :meth:`resolve` without the conflict records; ``qd`` and ``healthy`` are checked first
+        (``ShapeError``, ``NonFiniteError``, ``JointIndexError``).
         """
+        qd = as_vector(qd, "qd", self.n)
+        if healthy is not None:
+            joint_indices(healthy, qd.shape[0], allow_all=True)
+            healthy = [int(k) for k in np.asarray(healthy).ravel()]
         lb, ub, _ = self.resolve(qd, healthy)
         return lb, ub
 

@@ -167,6 +167,38 @@ class _ThreadFilter:
         return getattr(self._target, name)
 
 
+class _ThreadQuietWarnings:
+    """Stands in for the ``warnings`` module in a solver adapter's namespace (qpsolvers' ``solvers.osqp_``...).
+
+    ``warn`` from a thread inside :func:`silenced` is dropped: the solver's
+    failure reaches the caller as a status, and a warning would leak it as
+    output or, under ``-W error``, as an exception from inside the adapter.
+    Any other thread's warning goes to ``warnings.warn`` unchanged (one more
+    stack level, so that it names the same caller). The process's warning
+    filters are never touched.
+    """
+
+    def __init__(self, module):
+        self._module = module
+
+    def warn(self, message, category=None, stacklevel=1, source=None, **kwargs):
+        if getattr(_THREAD, "depth", 0):
+            return
+        self._module.warn(message, category, stacklevel + 1, source, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
+
+
+def quiet_warnings(module) -> None:
+    """Make ``module``'s ``warnings.warn`` calls quiet in silenced threads (:class:`_ThreadQuietWarnings`)."""
+    import warnings
+
+    with _LOCK:
+        if getattr(module, "warnings", None) is warnings:
+            module.warnings = _ThreadQuietWarnings(warnings)
+
+
 def _flush_c_streams() -> None:
     """Flush the C library's stdio buffers (where printf output waits)."""
     with contextlib.suppress(OSError, AttributeError):

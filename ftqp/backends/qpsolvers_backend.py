@@ -13,12 +13,13 @@ infinite bounds; each adapter passes what its solver accepts.
 from __future__ import annotations
 
 import importlib.metadata
+import sys
 import time
 from typing import Any
 
 import numpy as np
 
-from .base import Backend, make_solution, silenced, status_of
+from .base import Backend, make_solution, quiet_warnings, silenced, status_of
 from .rows import reduce_equalities, relax_far_bounds, within_bounds
 
 SETTINGS: dict[str, dict[str, Any]] = {
@@ -149,6 +150,13 @@ def _sparse(problem):
                    problem.ub)
 
 
+def _quiet(solver: str) -> None:
+    """qpsolvers' adapter of ``solver`` warns when its solver fails: quiet in silenced calls (base.quiet_warnings)."""
+    module = sys.modules.get(f"qpsolvers.solvers.{solver}_")
+    if module is not None:
+        quiet_warnings(module)
+
+
 def _solver_errors() -> tuple[type[BaseException], ...]:
     """What a solver raises on a problem it cannot handle (any other exception is the caller's and propagates)."""
     from qpsolvers.exceptions import QPError
@@ -259,6 +267,7 @@ class QPSolversBackend(Backend):
                 problem, box = self._finite_box(problem)
         if self.solver in SPARSE:
             problem = _sparse(problem)
+        _quiet(self.solver)
         # HiGHS prints its banner from C on creation, before any option applies.
         with silenced(not verbose, descriptors=self.solver in PRINTS_FROM_C):
             try:

@@ -29,10 +29,17 @@ from enum import Enum
 
 import numpy as np
 
-from .._validation import count
+from .._validation import as_mask, count
 from ..backends import registry
-from ..batch import closed_form_batch
-from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
+from ..batch import closed_form_batch, row_norms
+from ..errors import (
+    AllJointsLockedError,
+    InfeasibleBoundsError,
+    InputError,
+    LimitsError,
+    NonFiniteError,
+    ShapeError,
+)
 from ..limits import Limits
 from . import activeset, batch_activeset
 from .batch_certificate import Members
@@ -144,9 +151,7 @@ def _float_stack(value, name: str, ndim: int) -> np.ndarray:
 def _check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     J = _float_stack(J, "J", 3)
     qd = _float_stack(qd, "qd", 2)
-    mask = np.asarray(locked)
-    if mask.dtype != bool:
-        raise ShapeError(f"locked must be a boolean mask of shape (B, n), got dtype {mask.dtype}")
+    mask = as_mask(locked, "locked")
     B, m, n = J.shape
     if qd.shape != (B, n) or mask.shape != (B, n):
         raise ShapeError(f"shapes disagree: J {J.shape}, qd {qd.shape}, locked {mask.shape}; "
@@ -302,8 +307,10 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     limits = _limits_list(limits, B, n)
     lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
     healthy = ~mask
-    b = np.einsum("cmn,cn->cm", J, np.where(mask, qd, 0.0))
-    s_J, s_u, nJ, nb = _scalings(J, healthy, b, lb, ub)
+    with np.errstate(over="ignore", invalid="ignore"):  # members beyond the range: refused by _check_range
+        b = np.einsum("cmn,cn->cm", J, np.where(mask, qd, 0.0))
+        s_J, s_u, nJ, nb = _scalings(J, healthy, b, lb, ub)
+    _check_range(nJ, nb)
     # The closed form of every member, in normalised units; scaling back by powers of two is exact.
     cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
     u = cf.u * s_u[:, None]
@@ -336,9 +343,22 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     status[bad] = MemberStatus.INFEASIBLE
     u[bad], jump[bad], act[bad] = np.nan, np.nan, 0
     return BatchQPResult(u=u, qd_after=np.where(mask, 0.0, qd + u), jump=jump,
-                         jump_norm=np.sqrt(np.einsum("cm,cm->c", jump, jump)), lost_contribution=b, status=status,
+                         jump_norm=_jump_norms(jump), lost_contribution=b, status=status,
                          active=act, fast_path=inside, fell_back=fell_back, iterations=iterations,
                          infeasible=infeasible, conflicts=conflicts)
+
+
+def _check_range(nJ: np.ndarray, nb: np.ndarray) -> None:
+    """Members whose ``||J_H||_F`` or ``||b||`` is beyond the floating-point range cannot be normalised."""
+    beyond = ~(np.isfinite(nJ) & np.isfinite(nb))
+    if beyond.any():
+        raise InputError(f"members {_members(beyond)} (0-based): ||J_H|| or the lost contribution ||b|| exceeds "
+                         "the floating-point range (1.8e308); rescale J or qd (the answer scales with them)")
+
+
+def _jump_norms(jump: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):  # squares beyond the range: computed again by row_norms
+        return row_norms(jump)
 
 
 def _active_set(J, healthy, u_cf, b_n, lb, ub, scale, steps) -> batch_activeset.Outcome:

@@ -28,14 +28,17 @@ Weighted (one QP, biased by O(lam))::
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from qpsolvers import Problem
 
-from ..errors import InputError, LimitsError, ShapeError, UnknownNameError
+from ..errors import InputError, LimitsError, OutputError, ShapeError, UnknownNameError
 from ..fault import check_inputs
 from ..limits import Limits
 
@@ -251,34 +254,43 @@ class QPProblem:
     def save(self, path) -> Path:
         """Save to a ``.npz`` file (the data needed to rebuild every stage); returns the path."""
         path = Path(path)
-        np.savez(
-            path,
-            J=self.J,
-            qd=self.qd,
-            locked=np.asarray(self.locked, dtype=int),
-            lb=self.lb,
-            ub=self.ub,
-            method=np.array(self.method),
-            lam=np.array(self.lam),
-        )
-        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        # Written beside the target and renamed: an interrupted or failed save leaves no partial file.
+        part = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
+        try:
+            with open(part, "wb") as f:
+                np.savez(f, J=self.J, qd=self.qd, locked=np.asarray(self.locked, dtype=int), lb=self.lb,
+                         ub=self.ub, method=np.array(self.method), lam=np.array(self.lam))
+            os.replace(part, path)
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+        finally:
+            part.unlink(missing_ok=True)
+        return path
 
     @classmethod
     def load(cls, path) -> QPProblem:
-        """Load a problem saved by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            J, qd = data["J"], data["qd"]
-            locked = data["locked"].tolist()
-            lb, ub = data["lb"], data["ub"]
-            method, lam = str(data["method"]), float(data["lam"])
+        """Load a problem saved by :meth:`save` (``InputError`` if the file is missing or not such a problem)."""
+        try:
+            with np.load(Path(path), allow_pickle=False) as data:
+                J, qd = data["J"], data["qd"]
+                locked = data["locked"].tolist()
+                lb, ub = np.array(data["lb"], dtype=float), np.array(data["ub"], dtype=float)
+                method, lam = str(data["method"]), float(data["lam"])
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise InputError(f"cannot load a QPProblem from {path}: {' '.join(str(exc).split())[:120]}") from None
         J, qd, fault = check_inputs(J, qd, locked)
-        return _make(J, qd, fault.locked, fault.healthy, lb.copy(), ub.copy(), method, lam)
+        h = len(fault.healthy)
+        if lb.shape != (h,) or ub.shape != (h,):
+            raise ShapeError(f"{path}: lb and ub need one entry per healthy joint ({h}), got {lb.shape}, {ub.shape}")
+        return _make(J, qd, fault.locked, fault.healthy, lb, ub, method, lam)
 
 
 def _make(J, qd, locked, healthy, lb, ub, method, lam, conflicts=()) -> QPProblem:
     H, L = joint_index(J.shape[1], locked, healthy)
     J_H = J[:, H]
-    b = J[:, L].dot(qd[L])
+    with np.errstate(over="ignore"):  # beyond the range: inf, which solve refuses (scaling.Scaling.of)
+        b = J[:, L].dot(qd[L])
     return QPProblem(
         J=J,
         qd=qd,

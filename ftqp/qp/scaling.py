@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..closed_form import safe_norm
+from ..errors import InputError
 
 
 def _power_of_two(x: float) -> float:
@@ -66,6 +67,9 @@ class Scaling:
         """
         nJ = safe_norm(J_H)
         nb = safe_norm(b)
+        if not (math.isfinite(nJ) and math.isfinite(nb)):
+            raise InputError("||J_H|| or the lost contribution ||b|| = ||J[:, locked] @ qd[locked]|| exceeds the "
+                             "floating-point range (1.8e308); rescale J or qd (the answer scales with them)")
         s_J = _power_of_two(nJ) if nJ > 0 else 1.0
         v = nb / s_J
         if not v > 0:

@@ -270,6 +270,8 @@ def solve_problem(
 
     Same options and result as :func:`solve`, whose second half this is.
     """
+    if not isinstance(prob, QPProblem):
+        raise InputError(f"prob must be a QPProblem (from ftqp.build or QPProblem.load), got {type(prob).__name__}")
     backend = registry.get(solver)
     t1 = time.perf_counter()
     time_limit = _check_time_limit(time_limit)
