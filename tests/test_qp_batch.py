@@ -203,6 +203,21 @@ def test_shared_limits_none_and_fallback():
     assert (alone.status[hard] == MemberStatus.UNCERTIFIED).all() and not alone.fell_back.any()
 
 
+def test_mixed_limit_entries():
+    """A list mixing None (unbounded), scalar-only Limits (sized by the batch) and per-joint ones: each member as
+    ftqp.solve with its own entry, in the members' order."""
+    rng = np.random.default_rng(9)
+    J, qd, mask, limits = panda_stack(rng, 40, "xyz", active_share=0.5)
+    for i in range(0, 40, 4):
+        limits[i] = None
+    for i in range(1, 40, 4):
+        limits[i] = ftqp.Limits(dqd_max=0.01)
+    res = ftqp.solve_batch(J, qd, mask, limits)
+    assert res.certified.all() and res.fast_path[0::4].all() and not res.fast_path[1::4].all()
+    assert_agrees_with_solve(res, J, qd, mask, limits)
+    assert np.abs(res.u[1::4]).max() <= 0.01 * (1 + 1e-12)
+
+
 def test_an_infeasible_member_does_not_poison_the_rest():
     rng = np.random.default_rng(7)
     J, qd, mask, limits = panda_stack(rng, 10, "full")

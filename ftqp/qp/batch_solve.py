@@ -142,8 +142,8 @@ def _float_stack(value, name: str, ndim: int) -> np.ndarray:
             from None
     if arr.ndim != ndim:
         raise ShapeError(f"{name} must be {ndim}-D, got shape {arr.shape}")
-    bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1) if arr.size else np.zeros(0, dtype=bool)
-    if bad.any():
+    if not np.isfinite(arr).all():  # one pass over the stack; the members are named only when one is bad
+        bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
         raise NonFiniteError(f"{name} contains NaN or inf in members {_members(bad)} (0-based)")
     return arr
 
@@ -175,6 +175,8 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
     out = list(limits)
+    if set(map(type, out)) == {Limits} and set(map(_size_of, out)) == {n}:
+        return out  # every entry a Limits sized for these joints: nothing to check member by member
     for i, lim in enumerate(out):
         if lim is None:
             continue
@@ -183,6 +185,10 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
         if lim.n != n:
             out[i] = lim.for_joints(n)
     return out
+
+
+def _size_of(lim: Limits) -> int | None:
+    return lim.n
 
 
 # Bounds -------------------------------------------------------------------------------------------------
@@ -201,8 +207,7 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
         if isinstance(limits, Limits):
             lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
         else:
-            unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
-            data = np.array([unbounded if lim is None else lim.bound_data for lim in limits]).reshape(B, 3, n)
+            data = _bound_data(limits, n)
             lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
         lb = np.maximum(lo - qd, -dq)
         ub = np.minimum(hi - qd, dq)
@@ -224,6 +229,21 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
     return lb, ub, infeasible, conflicts
 
 
+def _bound_data(limits: list[Limits | None], n: int) -> np.ndarray:
+    """The members' :attr:`ftqp.Limits.bound_data` stacked, shape (B, 3, n) (None: unbounded).
+
+    One ``bytes.join`` of the members' (3, n) blocks: a copy at memory speed, where ``np.array`` of a list of
+    small arrays pays several times more per member.
+    """
+    try:
+        blocks = [lim.bound_data for lim in limits]
+    except AttributeError:  # None entries
+        unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
+        blocks = [unbounded if lim is None else lim.bound_data for lim in limits]
+    raw = b"".join(blocks)  # each block float64, C-ordered, (3, n): sized by _limits_list
+    return np.frombuffer(raw, dtype=float).reshape(len(blocks), 3, n)
+
+
 # Normalisation ------------------------------------------------------------------------------------------
 
 
@@ -237,10 +257,10 @@ def _scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray
     nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
     nb = np.sqrt(np.einsum("cm,cm->c", b, b))
     # Squares beyond the floating-point range: those members again, scaled by their largest entry first.
-    for norms, A in ((nJ, J * healthy[:, None, :]), (nb, b)):
+    for norms, A in ((nJ, None), (nb, b)):
         odd = np.flatnonzero(~((norms > 1e-145) & (norms < 1e145)))
         if odd.size:
-            part = A[odd].reshape(odd.size, -1)
+            part = (J[odd] * healthy[odd, None, :] if A is None else A[odd]).reshape(odd.size, -1)
             big = np.abs(part).max(axis=1)
             part = part / np.where(big > 0, big, 1.0)[:, None]
             norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
