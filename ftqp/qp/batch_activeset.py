@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .activeset import FEAS_RTOL
-from .batch_certificate import FaceStack, Members, check, mat_vec
+from .batch_certificate import FaceStack, Members, check, mat_vec, take
 
 CERTIFIED, UNDECIDED, EXHAUSTED = 0, 1, 2
 """Outcomes of a member: certified, needs the scalar certificate's linear program, out of steps."""
@@ -113,7 +113,7 @@ def hold_violators(mem: Members, x0: np.ndarray, act0: np.ndarray) -> tuple[np.n
     todo = np.arange(x.shape[1])
     while todo.size:
         sub = mem.take(todo)
-        a = act[:, todo]
+        a = take(act, todo)
         free = sub.healthy & (a == 0)
         p = _face_optimum(sub, FaceStack(sub.J, free & ~sub.negligible, sub.scale), a, free)
         tol = FEAS_RTOL * (1.0 + np.abs(p).max(axis=0))
@@ -149,8 +149,8 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
         keep = np.ones(idx.size, dtype=bool)
         L = np.flatnonzero(leave)
         if L.size:
-            mem_L, x_L, act_L = mem.take(L), x[:, L], act[:, L]
-            target = _target(x_L, p[:, L], face.take(L), mem_L, free[:, L])
+            mem_L, x_L, act_L = mem.take(L), take(x, L), take(act, L)
+            target = _target(x_L, take(p, L), face.take(L), mem_L, take(free, L))
             fraction, blocked = _step_into_box(x_L, target, mem_L, act_L)
             x[:, L], act[:, L] = x_L, act_L
             stuck = (blocked >= 0) & (blocked == released[L]) & (fraction <= 0.0)
@@ -159,9 +159,10 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
             released[L] = -1
         K = np.flatnonzero(~leave)
         if K.size:
-            x_K = np.minimum(np.maximum(p[:, K], mem.lb[:, K]), mem.ub[:, K])
+            mem_K = mem.take(K)
+            x_K = np.minimum(np.maximum(take(p, K), mem_K.lb), mem_K.ub)
             x[:, K] = x_K
-            decision = check(mem.take(K), face.take(K), x_K, act[:, K], frozen[:, K])
+            decision = check(mem_K, face.take(K), x_K, take(act, K), take(frozen, K))
             rel = decision.release >= 0
             R = K[rel]
             act[decision.release[rel], R] = 0
@@ -174,7 +175,8 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
             keep[S] = False
         out.u[:, idx], out.active[:, idx] = x, act
         if not keep.all():
-            idx, x, act, frozen, released = idx[keep], x[:, keep], act[:, keep], frozen[:, keep], released[keep]
+            idx, released = idx[keep], released[keep]
+            x, act, frozen = take(x, keep), take(act, keep), take(frozen, keep)
             mem = mem.take(keep)
     out.steps[idx] = max_steps
     return out

@@ -40,6 +40,15 @@ def default_rtol(m: int, h: np.ndarray) -> np.ndarray:
     return np.maximum(m, h) * _EPS
 
 
+def take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The members ``cols`` (an index or boolean array over the last axis) of ``a``, in the same layout.
+
+    ``a[..., cols]`` would return them member-major (each member's entries together), and every later step
+    would then read its vectors over the members with a large stride.
+    """
+    return np.compress(cols, a, axis=-1) if cols.dtype == bool else np.take(a, cols, axis=-1)
+
+
 def mat_vec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``A x`` per member: (p, q, C) and (q, C) -> (p, C)."""
     return np.einsum("pqc,qc->pc", A, x)
@@ -83,7 +92,7 @@ class Members:
 
     def take(self, cols: np.ndarray) -> Members:
         """The members ``cols`` (an index or boolean array over the last axis)."""
-        return Members(*(getattr(self, f.name)[..., cols] for f in fields(self)))
+        return Members(*(take(getattr(self, f.name), cols) for f in fields(self)))
 
 
 def _cond_ok(tr: np.ndarray, log_det: np.ndarray, p: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -158,46 +167,50 @@ class FaceStack:
             self._fat(fat, m, scale[fat], done)
         skinny = np.flatnonzero((k < m) & ~done)
         if skinny.size:
-            self._skinny(skinny, k[skinny], free[:, skinny], scale[skinny], done)
+            self._skinny(skinny, k[skinny], take(free, skinny), scale[skinny], done)
         rest = np.flatnonzero(~done)
         if rest.size:
-            self._svd(rest, m, k[rest], scale[rest], free[:, rest])
+            self._svd(rest, m, k[rest], scale[rest], take(free, rest))
         self.full_row_rank = self.rank == m
 
-    def _gram_route(self, cols, G, p, scale, done) -> np.ndarray | None:
-        """Members ``cols`` whose Gram matrix ``G`` (p x p) is well conditioned: ``(their mask, G^{-1})``."""
+    def _gram_route(self, cols, G, p, scale, done, tr) -> np.ndarray | None:
+        """Members ``cols`` whose Gram matrix ``G`` (rank ``p``, trace ``tr``) is well conditioned: ``(their mask,
+        G^{-1})``."""
         L, ok, log_det = _cholesky(G)
-        ok &= _cond_ok(np.einsum("iic->c", G), log_det, p, scale)
+        ok &= _cond_ok(tr, log_det, p, scale)
         if not ok.any():
             return ok, None
         done[cols[ok]] = True
-        return ok, _inverse(L[:, :, ok])
+        return ok, _inverse(take(L, ok))
 
     def _fat(self, cols, m, scale, done) -> None:
         """Right inverses ``J_F^T G^{-1}``, ``G = J_F J_F^T``: ``pinv^T = G^{-1} J_F``."""
-        Jz = self.Jz[:, :, cols]
-        ok, Ginv = self._gram_route(cols, _gram(Jz, rows=True), np.full(cols.size, m), scale, done)
+        Jz = take(self.Jz, cols)
+        G = _gram(Jz, rows=True)
+        ok, Ginv = self._gram_route(cols, G, np.full(cols.size, m), scale, done, np.einsum("iic->c", G))
         if Ginv is not None:
-            self.pinv_t[:, :, cols[ok]] = np.einsum("ijc,jnc->inc", Ginv, Jz[:, :, ok])
+            self.pinv_t[:, :, cols[ok]] = np.einsum("ijc,jnc->inc", Ginv, take(Jz, ok))
             self.rank[cols[ok]] = m
 
     def _skinny(self, cols, k, free, scale, done) -> None:
-        """Left inverses ``G^{-1} J_F^T``, ``G = J_F^T J_F`` (k x k, k < m), on the free columns gathered."""
-        order = np.argsort(~free, axis=0, kind="stable")
-        for size in np.unique(k).tolist():
-            group = np.flatnonzero(k == size)
-            idx = order[:size, group]
-            Jc = np.take_along_axis(self.Jz[:, :, cols[group]], idx[None], axis=1)  # (m, size, g)
-            ok, Ginv = self._gram_route(cols[group], _gram(Jc, rows=False), np.full(group.size, size),
-                                        scale[group], done)
-            if Ginv is None:
-                continue
-            good = cols[group[ok]]
-            compact = np.einsum("mkc,kjc->mjc", Jc[:, :, ok], Ginv)  # pinv^T = J_F G^{-1}
-            full = np.zeros((Jc.shape[0], self.Jz.shape[1], good.size))
-            np.put_along_axis(full, idx[None, :, ok], compact, axis=1)
-            self.pinv_t[:, :, good] = full
-            self.rank[good] = size
+        """Left inverses ``G^{-1} J_F^T``, ``G = J_F^T J_F`` (k x k, k < m), for faces of any ``k`` at once.
+
+        ``Jz^T Jz`` (n x n) is ``G`` on the free joints and 0 elsewhere; with 1 on the diagonal of the others it is
+        ``G`` bordered by the identity, whose Cholesky factor and inverse are ``G``'s bordered by the identity
+        (exact zeros off the block), and ``Jz`` times that inverse is ``pinv^T = J_F G^{-1}`` with zero columns
+        elsewhere: no gathering of the free columns, no group per ``k``.
+        """
+        Jz = take(self.Jz, cols)
+        G = _gram(Jz, rows=False)
+        tr = np.einsum("iic->c", G)
+        n = G.shape[0]
+        G[np.arange(n), np.arange(n)] += ~free
+        ok, Ginv = self._gram_route(cols, G, k, scale, done, tr)
+        if Ginv is None:
+            return
+        good = cols[ok]
+        self.pinv_t[:, :, good] = np.einsum("mkc,kjc->mjc", take(Jz, ok), Ginv)
+        self.rank[good] = k[ok]
 
     def _svd(self, rest: np.ndarray, m: int, k: np.ndarray, scale: np.ndarray, free: np.ndarray) -> None:
         U, s, Vt = np.linalg.svd(self.Jz[:, :, rest].transpose(2, 0, 1), full_matrices=False)
@@ -259,7 +272,7 @@ class FaceStack:
 
     def take(self, cols: np.ndarray) -> FaceStack:
         out = object.__new__(FaceStack)
-        out.Jz, out.pinv_t = self.Jz[..., cols], self.pinv_t[..., cols]
+        out.Jz, out.pinv_t = take(self.Jz, cols), take(self.pinv_t, cols)
         out.rank, out.full_row_rank = self.rank[cols], self.full_row_rank[cols]
         return out
 
@@ -338,12 +351,13 @@ def _stage2(mem: Members, face: FaceStack, x, act, held, strong, d, frozen):
     if again.size:
         # Measured along the feasible direction (e_i - p_i), in the stable form -(u_A - P^T u_F).
         sub = face.take(again)
-        J_a = mem.J[:, :, again]
-        z_a = -(x[:, again] - sub.compensation_t(J_a, u_F[:, again]))
+        J_a = take(mem.J, again)
+        z_a = -(take(x, again) - sub.compensation_t(J_a, take(u_F, again)))
         norm = sub.compensation_norms(J_a)
-        w_a = weak[:, again]
-        wrong[:, again] = np.where(w_a, np.maximum(-act[:, again] * z_a, 0.0) / norm, 0.0)
-        lp = (wrong[:, again].max(axis=0) > tol2[again]) & np.any(w_a & (d[:, again] > mem.rank_tol[again]), axis=0)
+        w_a = take(weak, again)
+        wrong_a = np.where(w_a, np.maximum(-take(act, again) * z_a, 0.0) / norm, 0.0)
+        wrong[:, again] = wrong_a
+        lp = (wrong_a.max(axis=0) > tol2[again]) & np.any(w_a & (take(d, again) > mem.rank_tol[again]), axis=0)
         undecided[again] = lp
     release, violation = _argmax_release(wrong, tol2)
     return release, undecided, violation
@@ -366,4 +380,4 @@ def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen:
     return Decision(release, certified, undecided, np.where(first, violation1, np.maximum(violation1, violation2)))
 
 
-__all__ = ["Decision", "FaceStack", "Members", "check", "mat_t_vec", "mat_vec"]
+__all__ = ["Decision", "FaceStack", "Members", "check", "mat_t_vec", "mat_vec", "take"]

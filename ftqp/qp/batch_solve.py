@@ -266,11 +266,11 @@ def _scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray
             norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
     s_J = np.where(nJ > 0, _power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
     v = nb / s_J
-    idle = ~(v > 0)
-    if idle.any():
-        push = np.maximum(np.where(healthy, np.maximum(lb, 0.0), 0.0), np.where(healthy, np.maximum(-ub, 0.0), 0.0))
-        push = np.where(np.isfinite(push), push, 0.0).max(axis=1)
-        v = np.where(idle, push, v)
+    idle = np.flatnonzero(~(v > 0))
+    if idle.size:
+        h, lo, hi = healthy[idle], lb[idle], ub[idle]
+        push = np.maximum(np.where(h, np.maximum(lo, 0.0), 0.0), np.where(h, np.maximum(-hi, 0.0), 0.0))
+        v[idle] = np.where(np.isfinite(push), push, 0.0).max(axis=1)
     usable = (v > 0) & np.isfinite(v)
     s_u = np.where(usable, _power_of_two(np.where(usable, v, 1.0)), 1.0)
     return s_J, s_u, nJ, nb
