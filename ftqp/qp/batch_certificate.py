@@ -144,6 +144,54 @@ def _inverse(L: np.ndarray) -> np.ndarray:
     return np.einsum("kic,kjc->ijc", Linv, Linv)
 
 
+def _cholesky_solve(L: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``G^{-1} r`` per member from the factors ``L`` (p, p, C) of :func:`_cholesky`: (p, C) -> (p, C)."""
+    p = L.shape[0]
+    y = np.empty_like(r)
+    for i in range(p):
+        y[i] = (r[i] - np.einsum("kc,kc->c", L[i, :i], y[:i])) / L[i, i]
+    for i in reversed(range(p)):
+        y[i] = (y[i] - np.einsum("kc,kc->c", L[i + 1:, i], y[i + 1:])) / L[i, i]
+    return y
+
+
+def closed_form(J: np.ndarray, b: np.ndarray, healthy: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``pinv(J_H) b`` (Eq. 56) of ``C`` members, (m, n, C) with zero locked columns and (m, C) -> (n, C).
+
+    :meth:`FaceStack.solve` on the faces of all healthy joints, without forming ``pinv``: a member of full row
+    rank whose ``J_H J_H^T`` passes the conditioning test, ``J_H^T G^{-1} b`` by its Cholesky factor, refined
+    once; the others through :class:`FaceStack` (skinny faces, the SVD).
+    """
+    m, n, C = J.shape
+    u = np.empty((n, C))
+    k = np.count_nonzero(healthy, axis=0)
+    done = np.zeros(C, dtype=bool)
+    for cols in _blocks(np.flatnonzero(k >= m)):
+        # Usually a run of members: a view, not a copy.
+        part = slice(cols[0], cols[-1] + 1) if cols[-1] - cols[0] + 1 == cols.size else cols
+        Jc, bc = J[..., part], b[..., part]
+        G = _gram(Jc, rows=True)
+        L, ok, log_det = _cholesky(G)
+        ok &= _cond_ok(np.einsum("iic->c", G), log_det, np.full(cols.size, m), scale[cols])
+        x = mat_t_vec(Jc, _cholesky_solve(L, bc))
+        x += mat_t_vec(Jc, _cholesky_solve(L, bc - mat_vec(Jc, x)))
+        u[:, cols[ok]] = x[:, ok]
+        done[cols[ok]] = True
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        u[:, rest] = FaceStack(take(J, rest), take(healthy, rest), scale[rest]).solve(take(b, rest))
+    return u
+
+
+BLOCK = 2048
+"""Members per block of a face's Gram route: its dozen temporaries of (p, p, block) stay in cache."""
+
+
+def _blocks(cols: np.ndarray):
+    for start in range(0, cols.size, BLOCK):
+        yield cols[start:start + BLOCK]
+
+
 class FaceStack:
     """``pinv(J_F)`` of ``C`` faces, stored transposed as ``(m, n, C)``, zero on the columns of non-free joints.
 
@@ -162,11 +210,9 @@ class FaceStack:
         self.pinv_t = np.zeros((m, n, C))
         self.rank = np.zeros(C, dtype=int)
         done = k == 0
-        fat = np.flatnonzero((k >= m) & ~done)
-        if fat.size:
+        for fat in _blocks(np.flatnonzero((k >= m) & ~done)):
             self._fat(fat, m, scale[fat], done)
-        skinny = np.flatnonzero((k < m) & ~done)
-        if skinny.size:
+        for skinny in _blocks(np.flatnonzero((k < m) & ~done)):
             self._skinny(skinny, k[skinny], take(free, skinny), scale[skinny], done)
         rest = np.flatnonzero(~done)
         if rest.size:
@@ -380,4 +426,4 @@ def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen:
     return Decision(release, certified, undecided, np.where(first, violation1, np.maximum(violation1, violation2)))
 
 
-__all__ = ["Decision", "FaceStack", "Members", "check", "mat_t_vec", "mat_vec", "take"]
+__all__ = ["Decision", "FaceStack", "Members", "check", "closed_form", "mat_t_vec", "mat_vec", "take"]

@@ -41,8 +41,8 @@ from ..errors import (
     ShapeError,
 )
 from ..limits import Limits
-from . import activeset, batch_activeset
-from .batch_certificate import Members
+from . import activeset, batch_activeset, batch_certificate
+from .batch_certificate import Members, take
 from .result import Status
 
 
@@ -332,9 +332,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
         s_J, s_u, nJ, nb = _scalings(J, healthy, b, lb, ub)
     _check_range(nJ, nb)
     # The closed form of every member, in normalised units; scaling back by powers of two is exact.
-    cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
-    u = cf.u * s_u[:, None]
-    jump = cf.jump * (s_J * s_u)[:, None]
+    u_n, b_n, soa = _closed_form(J, qd, mask, b, s_J, s_u, nJ)
+    u = u_n * s_u[:, None]
     bad = np.zeros(B, dtype=bool)
     bad[list(infeasible)] = True
     inside = ~bad if limits is None else ((u >= lb) & (u <= ub)).all(axis=1) & ~bad
@@ -344,19 +343,20 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     fell_back = np.zeros(B, dtype=bool)
     rest = np.flatnonzero(~inside & ~bad)
     if rest.size:
-        scale = (s_J[rest], s_u[rest], nJ[rest], nb[rest])
-        found = _active_set(J[rest], healthy[rest], cf.u[rest], cf.lost_contribution[rest], lb[rest], ub[rest],
-                            scale, steps)
+        Jn = _soa(J[rest], healthy[rest], s_J[rest]) if soa is None else take(soa, rest)
+        mem = Members.of(Jn, b_n[rest].T, lb[rest].T / s_u[rest], ub[rest].T / s_u[rest], healthy[rest].T,
+                         nJ[rest] / s_J[rest], nb[rest] / (s_J[rest] * s_u[rest]))
+        found = _active_set(mem, u_n[rest].T, steps)
         u[rest], act[rest], iterations[rest] = (found.u * s_u[rest]).T, found.active.T, found.steps
         certified[rest] = found.outcome == batch_activeset.CERTIFIED
-        jump[rest] = np.einsum("cmn,cn->cm", J[rest], u[rest]) - b[rest]  # u is 0 on the locked joints
-        if fallback:
-            for i in rest[~certified[rest]].tolist():
-                lim = limits if limits is None or isinstance(limits, Limits) else limits[i]
-                res = _solve_one(J[i], qd[i], np.flatnonzero(mask[i]), lim, solver)
-                u[i], act[i], jump[i] = res.u, _active_codes(res.active), res.jump
-                certified[i] = res.status is Status.OPTIMAL
-                fell_back[i] = True
+    jump = np.einsum("cmn,cn->cm", J, u) - b  # u is 0 on the locked joints
+    if fallback and rest.size:
+        for i in rest[~certified[rest]].tolist():
+            lim = limits if limits is None or isinstance(limits, Limits) else limits[i]
+            res = _solve_one(J[i], qd[i], np.flatnonzero(mask[i]), lim, solver)
+            u[i], act[i], jump[i] = res.u, _active_codes(res.active), res.jump
+            certified[i] = res.status is Status.OPTIMAL
+            fell_back[i] = True
     status = np.empty(B, dtype=object)
     status.fill(MemberStatus.OPTIMAL)  # np.full would store the enum's str value
     status[~certified] = MemberStatus.UNCERTIFIED
@@ -381,17 +381,34 @@ def _jump_norms(jump: np.ndarray) -> np.ndarray:
         return row_norms(jump)
 
 
-def _active_set(J, healthy, u_cf, b_n, lb, ub, scale, steps) -> batch_activeset.Outcome:
-    """ftqp's active-set method on the members given, normalised, from their closed form ``u_cf`` (normalised),
-    clipped into the box with the joints it clips held (as :func:`ftqp.qp.activeset.cold_start`), then the
-    joints that each new face's optimum puts outside the box (:func:`~ftqp.qp.batch_activeset.hold_violators`)."""
-    s_J, s_u, nJ, nb = scale
-    # A structure of arrays: members along the last axis.
-    Jn = np.ascontiguousarray((J * healthy[:, None, :]).transpose(1, 2, 0)) / s_J
-    mem = Members.of(Jn, b_n.T, lb.T / s_u, ub.T / s_u, healthy.T, nJ / s_J, nb / (s_J * s_u))
-    u0 = u_cf.T
-    x0 = np.minimum(np.maximum(u0, mem.lb), mem.ub)
-    act0 = (u0 > mem.ub).astype(np.int8) - (u0 < mem.lb)
+def _soa(J, healthy, s_J) -> np.ndarray:
+    """The members' normalised ``J`` with zeros on the locked columns, as a structure of arrays ``(m, n, B)``."""
+    return np.ascontiguousarray((J * healthy[:, None, :]).transpose(1, 2, 0)) / s_J
+
+
+def _closed_form(J, qd, mask, b, s_J, s_u, nJ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The closed form ``pinv(J_H) b`` (Eq. 56) of every member, normalised: ``u_n`` (B, n), ``b_n`` (B, m), and
+    the members' ``J`` as a structure of arrays (m, n, B) where it was built (else None).
+
+    Up to 3 task rows, :func:`ftqp.closed_form_batch` (its right inverse written out); beyond, its batched
+    ``numpy.linalg`` calls pay per member, so :func:`ftqp.qp.batch_certificate.closed_form` (the face of the
+    healthy joints) takes them, as ftqp.solve's fast path takes its :class:`~ftqp.qp.linalg.Face`.
+    """
+    if J.shape[1] <= 3:
+        cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
+        return cf.u, cf.lost_contribution, None
+    healthy = ~mask
+    Jn = _soa(J, healthy, s_J)
+    b_t = b.T / (s_J * s_u)
+    return batch_certificate.closed_form(Jn, b_t, healthy.T, nJ / s_J).T, b_t.T, Jn
+
+
+def _active_set(mem: Members, u_cf: np.ndarray, steps: int) -> batch_activeset.Outcome:
+    """ftqp's active-set method on the members ``mem`` from their closed form ``u_cf`` (n, C), clipped into the
+    box with the joints it clips held (as :func:`ftqp.qp.activeset.cold_start`), then the joints that each new
+    face's optimum puts outside the box (:func:`~ftqp.qp.batch_activeset.hold_violators`)."""
+    x0 = np.minimum(np.maximum(u_cf, mem.lb), mem.ub)
+    act0 = (u_cf > mem.ub).astype(np.int8) - (u_cf < mem.lb)
     x0, act0, rounds = batch_activeset.hold_violators(mem, x0, act0)
     found = batch_activeset.solve(mem, x0, act0, steps)
     found.steps += rounds
