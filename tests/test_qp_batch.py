@@ -123,10 +123,12 @@ def test_campaign_against_reference_and_solve():
     assert checked == len(CAMPAIGN) and brute > 100
 
 
-def test_badly_scaled_members():
-    """Jacobians and velocities of 1e-60..1e60 in one batch: each member as ftqp.solve."""
+@pytest.mark.parametrize("rows", ["xyz", "full"])
+def test_badly_scaled_members(rows):
+    """Jacobians and velocities of 1e-60..1e60 in one batch: each member as ftqp.solve; those beyond the range
+    where the closed form needs no normalisation (ftqp/qp/batch_closed_form.py) among them."""
     rng = np.random.default_rng(3)
-    J, qd, mask, _ = panda_stack(rng, 40, "full")
+    J, qd, mask, _ = panda_stack(rng, 40, rows)
     cj = 10.0 ** rng.uniform(-60, 60, 40)
     cv = 10.0 ** rng.uniform(-60, 60, 40)
     u_cf = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1) * cv
@@ -135,6 +137,13 @@ def test_badly_scaled_members():
     res = ftqp.solve_batch(J, qd, mask, limits)
     assert res.certified.all() and not res.fast_path.any()
     assert_agrees_with_solve(res, J, qd, mask, limits)
+    free = ftqp.solve_batch(J, qd, mask)
+    assert ((cj > 1e30) | (cj < 1e-30)).sum() > 10 and free.fast_path.all()
+    for i in range(40):
+        one = ftqp.solve(J[i], qd[i], np.flatnonzero(mask[i]).tolist())
+        np.testing.assert_allclose(free.u[i], one.u, rtol=0, atol=1e-12 * np.abs(one.u).max())
+        np.testing.assert_allclose(free.jump_norm[i], one.jump_norm, rtol=0,
+                                   atol=1e-9 * np.linalg.norm(free.lost_contribution[i]))
 
 
 def test_scaling_and_permuting_members_change_nothing():
@@ -242,12 +251,12 @@ def test_an_infeasible_member_does_not_poison_the_rest():
 def test_bad_input_raises_typed_errors_before_any_work(monkeypatch):
     rng = np.random.default_rng(8)
     J, qd, mask, limits = panda_stack(rng, 5, "xyz")
-    from ftqp.qp import batch_solve
+    from ftqp.qp import batch_closed_form
 
     def no_work(*args, **kwargs):
         raise AssertionError("work started before the inputs were checked")
 
-    monkeypatch.setattr(batch_solve, "closed_form_batch", no_work)
+    monkeypatch.setattr(batch_closed_form, "closed_form", no_work)
     bad = J.copy()
     bad[2, 1, 3] = np.nan
     with pytest.raises(NonFiniteError, match=r"members \[2\]"):

@@ -8,11 +8,11 @@ stage 2 the least ``||u||`` among its minimisers. The steps:
 2. the bounds of every member from its :class:`~ftqp.Limits`, vectorised; a
    member whose limits cannot all hold gets the status ``INFEASIBLE`` and
    its error, the others go on;
-3. normalise each member by powers of two (:mod:`ftqp.qp.scaling`) and map
-   all of them in closed form (:func:`ftqp.closed_form_batch`); a member
+3. map every member in closed form as :func:`ftqp.solve` does on its problem
+   normalised by powers of two (:mod:`ftqp.qp.batch_closed_form`); a member
    whose closed form lies within its bounds is answered (the fast path of
    :func:`ftqp.solve`);
-4. the others run ftqp's active-set method together
+4. the others, normalised, run ftqp's active-set method together
    (:mod:`ftqp.qp.batch_activeset`), from the closed form clipped into the
    box with the joints that leave it held, each answer certified by ftqp's
    certificate (:mod:`ftqp.qp.batch_certificate`);
@@ -26,23 +26,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
+from operator import attrgetter
 
 import numpy as np
 
 from .._validation import as_mask, count
 from ..backends import registry
-from ..batch import closed_form_batch, row_norms
-from ..errors import (
-    AllJointsLockedError,
-    InfeasibleBoundsError,
-    InputError,
-    LimitsError,
-    NonFiniteError,
-    ShapeError,
-)
+from ..batch import row_norms
+from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
 from ..limits import Limits
-from . import activeset, batch_activeset, batch_certificate
+from . import activeset, batch_activeset, batch_closed_form
 from .batch_certificate import Members, take
+from .batch_closed_form import scalings as _scalings
 from .result import Status
 
 
@@ -175,7 +170,7 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
     out = list(limits)
-    if set(map(type, out)) == {Limits} and set(map(_size_of, out)) == {n}:
+    if set(map(type, out)) == {Limits} and set(map(attrgetter("n"), out)) == {n}:
         return out  # every entry a Limits sized for these joints: nothing to check member by member
     for i, lim in enumerate(out):
         if lim is None:
@@ -185,10 +180,6 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
         if lim.n != n:
             out[i] = lim.for_joints(n)
     return out
-
-
-def _size_of(lim: Limits) -> int | None:
-    return lim.n
 
 
 # Bounds -------------------------------------------------------------------------------------------------
@@ -244,38 +235,6 @@ def _bound_data(limits: list[Limits | None], n: int) -> np.ndarray:
     return np.frombuffer(raw, dtype=float).reshape(len(blocks), 3, n)
 
 
-# Normalisation ------------------------------------------------------------------------------------------
-
-
-def _power_of_two(x: np.ndarray) -> np.ndarray:
-    """:func:`ftqp.qp.scaling._power_of_two` per entry."""
-    return np.ldexp(0.5, np.clip(np.frexp(x)[1], -1000, 1000))
-
-
-def _scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`ftqp.qp.scaling.Scaling.of` per member: ``s_J, s_u, ||J_H||_F, ||b||``."""
-    nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
-    nb = np.sqrt(np.einsum("cm,cm->c", b, b))
-    # Squares beyond the floating-point range: those members again, scaled by their largest entry first.
-    for norms, A in ((nJ, None), (nb, b)):
-        odd = np.flatnonzero(~((norms > 1e-145) & (norms < 1e145)))
-        if odd.size:
-            part = (J[odd] * healthy[odd, None, :] if A is None else A[odd]).reshape(odd.size, -1)
-            big = np.abs(part).max(axis=1)
-            part = part / np.where(big > 0, big, 1.0)[:, None]
-            norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
-    s_J = np.where(nJ > 0, _power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
-    v = nb / s_J
-    idle = np.flatnonzero(~(v > 0))
-    if idle.size:
-        h, lo, hi = healthy[idle], lb[idle], ub[idle]
-        push = np.maximum(np.where(h, np.maximum(lo, 0.0), 0.0), np.where(h, np.maximum(-hi, 0.0), 0.0))
-        v[idle] = np.where(np.isfinite(push), push, 0.0).max(axis=1)
-    usable = (v > 0) & np.isfinite(v)
-    s_u = np.where(usable, _power_of_two(np.where(usable, v, 1.0)), 1.0)
-    return s_J, s_u, nJ, nb
-
-
 # The call -----------------------------------------------------------------------------------------------
 
 
@@ -327,13 +286,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     limits = _limits_list(limits, B, n)
     lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
     healthy = ~mask
-    with np.errstate(over="ignore", invalid="ignore"):  # members beyond the range: refused by _check_range
-        b = np.einsum("cmn,cn->cm", J, np.where(mask, qd, 0.0))
-        s_J, s_u, nJ, nb = _scalings(J, healthy, b, lb, ub)
-    _check_range(nJ, nb)
-    # The closed form of every member, in normalised units; scaling back by powers of two is exact.
-    u_n, b_n, soa = _closed_form(J, qd, mask, b, s_J, s_u, nJ)
-    u = u_n * s_u[:, None]
+    cf = batch_closed_form.closed_form(J, qd, mask, lb, ub)
+    u, jump, b = cf.u, cf.jump, cf.b
     bad = np.zeros(B, dtype=bool)
     bad[list(infeasible)] = True
     inside = ~bad if limits is None else ((u >= lb) & (u <= ub)).all(axis=1) & ~bad
@@ -343,13 +297,15 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     fell_back = np.zeros(B, dtype=bool)
     rest = np.flatnonzero(~inside & ~bad)
     if rest.size:
-        Jn = _soa(J[rest], healthy[rest], s_J[rest]) if soa is None else take(soa, rest)
-        mem = Members.of(Jn, b_n[rest].T, lb[rest].T / s_u[rest], ub[rest].T / s_u[rest], healthy[rest].T,
-                         nJ[rest] / s_J[rest], nb[rest] / (s_J[rest] * s_u[rest]))
-        found = _active_set(mem, u_n[rest].T, steps)
-        u[rest], act[rest], iterations[rest] = (found.u * s_u[rest]).T, found.active.T, found.steps
+        h, b_r = healthy[rest], b[rest]
+        s_J, s_u, nJ, nb = _scalings(J[rest], h, b_r, lb[rest], ub[rest])
+        Jn = (batch_closed_form.soa(J[rest], h) if cf.soa is None else take(cf.soa, rest)) / s_J
+        mem = Members.of(Jn, b_r.T / (s_J * s_u), lb[rest].T / s_u, ub[rest].T / s_u, h.T, nJ / s_J,
+                         nb / (s_J * s_u))
+        found = _active_set(mem, u[rest].T / s_u, steps)
+        u[rest], act[rest], iterations[rest] = (found.u * s_u).T, found.active.T, found.steps
         certified[rest] = found.outcome == batch_activeset.CERTIFIED
-    jump = np.einsum("cmn,cn->cm", J, u) - b  # u is 0 on the locked joints
+        jump[rest] = np.einsum("cmn,cn->cm", J[rest], u[rest]) - b[rest]  # u is 0 on the locked joints
     if fallback and rest.size:
         for i in rest[~certified[rest]].tolist():
             lim = limits if limits is None or isinstance(limits, Limits) else limits[i]
@@ -368,39 +324,9 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
                          infeasible=infeasible, conflicts=conflicts)
 
 
-def _check_range(nJ: np.ndarray, nb: np.ndarray) -> None:
-    """Members whose ``||J_H||_F`` or ``||b||`` is beyond the floating-point range cannot be normalised."""
-    beyond = ~(np.isfinite(nJ) & np.isfinite(nb))
-    if beyond.any():
-        raise InputError(f"members {_members(beyond)} (0-based): ||J_H|| or the lost contribution ||b|| exceeds "
-                         "the floating-point range (1.8e308); rescale J or qd (the answer scales with them)")
-
-
 def _jump_norms(jump: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore"):  # squares beyond the range: computed again by row_norms
         return row_norms(jump)
-
-
-def _soa(J, healthy, s_J) -> np.ndarray:
-    """The members' normalised ``J`` with zeros on the locked columns, as a structure of arrays ``(m, n, B)``."""
-    return np.ascontiguousarray((J * healthy[:, None, :]).transpose(1, 2, 0)) / s_J
-
-
-def _closed_form(J, qd, mask, b, s_J, s_u, nJ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """The closed form ``pinv(J_H) b`` (Eq. 56) of every member, normalised: ``u_n`` (B, n), ``b_n`` (B, m), and
-    the members' ``J`` as a structure of arrays (m, n, B) where it was built (else None).
-
-    Up to 3 task rows, :func:`ftqp.closed_form_batch` (its right inverse written out); beyond, its batched
-    ``numpy.linalg`` calls pay per member, so :func:`ftqp.qp.batch_certificate.closed_form` (the face of the
-    healthy joints) takes them, as ftqp.solve's fast path takes its :class:`~ftqp.qp.linalg.Face`.
-    """
-    if J.shape[1] <= 3:
-        cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
-        return cf.u, cf.lost_contribution, None
-    healthy = ~mask
-    Jn = _soa(J, healthy, s_J)
-    b_t = b.T / (s_J * s_u)
-    return batch_certificate.closed_form(Jn, b_t, healthy.T, nJ / s_J).T, b_t.T, Jn
 
 
 def _active_set(mem: Members, u_cf: np.ndarray, steps: int) -> batch_activeset.Outcome:

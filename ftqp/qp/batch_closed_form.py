@@ -1,0 +1,132 @@
+"""The first stage of :func:`ftqp.solve_batch`: every member's closed form, and the normalisation (docs/qp.md,
+"Many problems at once").
+
+:func:`ftqp.solve` normalises a problem by powers of two (:mod:`ftqp.qp.scaling`) before it tries the closed
+form ``pinv(J_H) b`` (Eq. 56). Scaling by a power of two commutes with the rounding of ``+ - * /`` as long as
+no result leaves the normal range, so for a member of moderate size (``2^-100 < ||J_H||_F < 2^100`` and ``b``
+zero or ``2^-600 < ||b|| < 2^300``) the closed form of the normalised problem, scaled back, is the closed form
+of the problem as given, bit for bit. :func:`closed_form` computes it from the data as given, and normalises
+only the other members first: the stack is not copied to be scaled.
+
+Up to 3 task rows the closed form is :func:`ftqp.closed_form_batch` (its right inverse written out); beyond,
+:func:`ftqp.qp.batch_certificate.closed_form` (the face of the healthy joints, one Cholesky factor per member
+in the structure-of-arrays layout), as ftqp.solve's fast path takes its :class:`~ftqp.qp.linalg.Face`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..batch import closed_form_batch
+from ..errors import InputError
+from . import batch_certificate
+from .batch_certificate import mat_vec, take
+
+
+@dataclass
+class ClosedForms:
+    """The closed forms of a stack (unnormalised units), member ``i`` along the first axis.
+
+    ``soa`` is the members' ``J`` with zeros on the locked columns as a structure of arrays (m, n, B), where
+    the route built it (more than 3 task rows), else None.
+    """
+
+    u: np.ndarray
+    jump: np.ndarray
+    b: np.ndarray
+    soa: np.ndarray | None
+
+
+def power_of_two(x: np.ndarray) -> np.ndarray:
+    """:func:`ftqp.qp.scaling._power_of_two` per entry."""
+    return np.ldexp(0.5, np.clip(np.frexp(x)[1], -1000, 1000))
+
+
+def scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`ftqp.qp.scaling.Scaling.of` per member: ``s_J, s_u, ||J_H||_F, ||b||``."""
+    nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
+    nb = np.sqrt(np.einsum("cm,cm->c", b, b))
+    # Squares beyond the floating-point range: those members again, scaled by their largest entry first.
+    for norms, A in ((nJ, None), (nb, b)):
+        odd = np.flatnonzero(~((norms > 1e-145) & (norms < 1e145)))
+        if odd.size:
+            part = (J[odd] * healthy[odd, None, :] if A is None else A[odd]).reshape(odd.size, -1)
+            big = np.abs(part).max(axis=1)
+            part = part / np.where(big > 0, big, 1.0)[:, None]
+            norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
+    s_J = np.where(nJ > 0, power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
+    v = nb / s_J
+    idle = np.flatnonzero(~(v > 0))
+    if idle.size:
+        h, lo, hi = healthy[idle], lb[idle], ub[idle]
+        push = np.maximum(np.where(h, np.maximum(lo, 0.0), 0.0), np.where(h, np.maximum(-hi, 0.0), 0.0))
+        v[idle] = np.where(np.isfinite(push), push, 0.0).max(axis=1)
+    usable = (v > 0) & np.isfinite(v)
+    s_u = np.where(usable, power_of_two(np.where(usable, v, 1.0)), 1.0)
+    return s_J, s_u, nJ, nb
+
+
+def soa(J: np.ndarray, healthy: np.ndarray) -> np.ndarray:
+    """The members' ``J`` with zeros on the locked columns, as a structure of arrays ``(m, n, B)``."""
+    return np.ascontiguousarray(J.transpose(1, 2, 0)) * healthy.T
+
+
+def _moderate(nJ: np.ndarray, nb: np.ndarray) -> np.ndarray:
+    """Members whose closed form needs no normalisation (the module docstring's range); NaN and inf fail."""
+    return (nJ > 2.0**-100) & (nJ < 2.0**100) & ((nb == 0.0) | (nb > 2.0**-600)) & (nb < 2.0**300)
+
+
+def closed_form(J: np.ndarray, qd: np.ndarray, mask: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> ClosedForms:
+    """``pinv(J_H) b`` (Eq. 56), its jump ``J_H u - b`` (Eq. 57) and ``b = J_L qd_L`` of every member, each as
+    ftqp.solve's fast path computes it on the normalised problem (bounds ``lb, ub`` (B, n) on ``u``)."""
+    healthy = ~mask
+    # Members beyond the moderate range may overflow here: they are computed again below.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        if J.shape[1] <= 3:
+            nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
+            cf = closed_form_batch(J, qd, mask)
+            out = ClosedForms(cf.u, cf.jump, cf.lost_contribution, None)
+        else:
+            Jt = np.ascontiguousarray(J.transpose(1, 2, 0))
+            b_t = mat_vec(Jt, np.where(mask, qd, 0.0).T)
+            Jt *= healthy.T
+            nJ = np.sqrt(np.einsum("mnc,mnc->c", Jt, Jt))
+            u_t = batch_certificate.closed_form(Jt, b_t, healthy.T, nJ)
+            out = ClosedForms(u_t.T, (mat_vec(Jt, u_t) - b_t).T, b_t.T, Jt)
+        nb = np.sqrt(np.einsum("cm,cm->c", out.b, out.b))
+    odd = np.flatnonzero(~_moderate(nJ, nb))
+    if odd.size:
+        _normalised(J[odd], qd[odd], mask[odd], lb[odd], ub[odd], out, odd)
+    return out
+
+
+def _check_range(odd: np.ndarray, nJ: np.ndarray, nb: np.ndarray) -> None:
+    """Members whose ``||J_H||_F`` or ``||b||`` is beyond the floating-point range cannot be normalised."""
+    beyond = odd[~(np.isfinite(nJ) & np.isfinite(nb))]
+    if beyond.size:
+        more = f" and {beyond.size - 10} more" if beyond.size > 10 else ""
+        raise InputError(f"members {beyond[:10].tolist()}{more} (0-based): ||J_H|| or the lost contribution ||b|| "
+                         "exceeds the floating-point range (1.8e308); rescale J or qd (the answer scales with them)")
+
+
+def _normalised(J, qd, mask, lb, ub, out: ClosedForms, odd: np.ndarray) -> None:
+    """The closed forms of the members ``odd`` (their data given) from their normalised problems, into ``out``."""
+    b = out.b[odd]
+    with np.errstate(over="ignore", invalid="ignore"):  # members beyond the range: refused by _check_range
+        s_J, s_u, nJ, nb = scalings(J, ~mask, b, lb, ub)
+    _check_range(odd, nJ, nb)
+    if out.soa is None:
+        cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
+        u_n, jump_n = cf.u, cf.jump
+    else:
+        Jn = take(out.soa, odd) / s_J
+        b_n = b.T / (s_J * s_u)
+        u_t = batch_certificate.closed_form(Jn, b_n, ~mask.T, nJ / s_J)
+        u_n, jump_n = u_t.T, (mat_vec(Jn, u_t) - b_n).T
+    out.u[odd] = u_n * s_u[:, None]
+    out.jump[odd] = jump_n * (s_J * s_u)[:, None]
+
+
+__all__ = ["ClosedForms", "closed_form", "power_of_two", "scalings", "soa"]
