@@ -236,11 +236,17 @@ class Judgement:
         return self.wrong_jump or self.wrong_norm or self.bound_violation > BOUND_RTOL
 
 
+def _long_jump(A: np.ndarray, b: np.ndarray, x: np.ndarray) -> float:
+    """``||A x - b||`` evaluated in ``numpy.longdouble``."""
+    r = A.astype(np.longdouble) @ x.astype(np.longdouble) - b.astype(np.longdouble)
+    return float(np.sqrt(np.sum(r * r)))
+
+
 def judge(A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, u: np.ndarray, ref) -> Judgement:
     """Compare ``u`` (h,) with the reference optimum ``ref`` (tests/reference.py) of ``A``, ``b``, the box.
 
-    The norms are compared only where the reference's jump is no larger than ``u``'s beyond rounding
-    (beyond the rounding of evaluating a residual: a reference on a worse stage-1 point may well have a
+    The norms are compared only where the reference's jump is no larger than ``u``'s beyond the rounding
+    of a residual evaluated in extended precision (a reference on a worse stage-1 point may well have a
     smaller norm; the reference's BVLS, and at cond 1e10 its brute force, can stop a little above the
     optimal jump).
     """
@@ -250,8 +256,12 @@ def judge(A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, u: np.nd
     rounding = 64 * max(m, h) * EPS * float(np.linalg.norm(A)) * size
     jump_tol = JUMP_RTOL + rounding / b_norm
     jump = float(np.linalg.norm(A @ u - b))
-    # The rounding of evaluating a residual A x - b, to tell which of two stage-1 points has the smaller jump.
-    evaluation = max(m, h) * EPS * max(float(np.linalg.norm(np.abs(A) @ np.abs(x) + np.abs(b))) for x in (u, ref.u))
+    # Which of two stage-1 points has the smaller jump, told by residuals in extended precision (x86's 80-bit
+    # long double where numpy has it): their rounding, not the double one's, decides the tie.
+    jumps = [_long_jump(A, b, x) for x in (u, ref.u)]
+    eps_long = float(np.finfo(np.longdouble).eps)
+    terms = max(float(np.linalg.norm(np.abs(A) @ np.abs(x) + np.abs(b))) for x in (u, ref.u))
+    evaluation = max(m, h) * eps_long * terms
     jump_excess = (jump - ref.jump) / b_norm
     s = np.linalg.svd(A, compute_uv=False) if A.size else np.zeros(0)
     kept = s[s > max(m, h) * EPS * s[0]] if s.size else s
@@ -259,7 +269,7 @@ def judge(A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray, u: np.nd
     ref_norm = max(ref.norm, 1e-300)
     norm_tol = NORM_RTOL + rounding / sigma / ref_norm
     norm_excess = 0.0
-    if jump_excess <= jump_tol and ref.jump <= jump + evaluation:
+    if jump_excess <= jump_tol and jumps[1] <= jumps[0] + evaluation:
         norm_excess = (float(np.linalg.norm(u)) - ref.norm) / ref_norm
     ends = np.abs(np.r_[lb, ub])
     box = max(size, float(np.max(ends[np.isfinite(ends)], initial=0.0)))

@@ -185,9 +185,45 @@ def _other_cases(tmp_path_factory):
         yield f"models.get({v!r})", lambda v=v: models.get(v)
 
 
+def _simulation_cases(tmp_path_factory):
+    from ftqp.atlas import run_atlas
+    from ftqp.controllers import MPCController, MPCWeights
+    from ftqp.simulation import JointQuintic, Lock, simulate
+
+    arm = models.panda()
+    q0 = np.deg2rad([10, -40, 20, -120, 15, 95, 30])
+    path = JointQuintic(arm, q0, q0 + 0.1, 0.05)
+    run = {"progress": False}
+    for what, args in {"arm a name": ("panda", path, q0, [Lock(1, 0.01)]),
+                       "faults a number": (arm, path, q0, 3), "faults None": (arm, path, q0, None),
+                       "q0 a string": (arm, path, "a", [Lock(1, 0.01)]),
+                       "q0 a column": (arm, path, q0[:, None], [Lock(1, 0.01)]),
+                       "q0 NaN": (arm, path, np.full(7, np.nan), [Lock(1, 0.01)])}.items():
+        yield f"simulate({what})", lambda args=args: simulate(*args, **run)
+    for bad in (dict(velocity=np.nan), dict(feedback=-1.0), dict(velocity="a"), dict(regularisation=np.inf)):
+        yield f"MPCWeights({bad})", lambda bad=bad: MPCWeights(**bad)
+    for bad in ("nope", 3):
+        yield f"MPCController(weights={bad!r})", lambda bad=bad: MPCController(horizon=2, weights=bad)
+    folder = tmp_path_factory.mktemp("atlas")
+    for k, values in {"samples": [-1, 0, "a", 2.5, np.nan], "chunk_size": [0, "a"], "seed": ["a", -1, 2.5],
+                      "max_faults": [0, 8, "a"], "scheduler": ["nope", 3], "workers": [0, "a"]}.items():
+        for v in values:
+            out = folder / f"{k}-{v}"
+            yield f"run_atlas({k}={v!r})", lambda k=k, v=v, out=out: _atlas_leaves_nothing(run_atlas, arm, out, k, v)
+    yield "run_atlas(arm a name)", lambda: run_atlas("panda", folder / "name", samples=8, progress=False)
+
+
+def _atlas_leaves_nothing(run_atlas, arm, out, key, value):
+    """A refused argument leaves no store behind (nothing half-written to resume or mistake for an atlas)."""
+    try:
+        run_atlas(arm, out, **{"samples": 8, "progress": False, key: value})
+    finally:
+        assert not out.exists(), f"{out} left behind"
+
+
 @pytest.fixture(scope="module")
 def other_cases(tmp_path_factory):
-    return list(_other_cases(tmp_path_factory))
+    return list(_other_cases(tmp_path_factory)) + list(_simulation_cases(tmp_path_factory))
 
 
 def test_other_entry_points_get_typed_errors(other_cases):

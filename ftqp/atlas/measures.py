@@ -26,6 +26,7 @@ sizes and task-space directions.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from numbers import Integral
 
 import numpy as np
 
@@ -98,7 +99,8 @@ class Task:
         unknown = [m for m in self.measures if m not in MEASURES]
         if unknown or not self.measures:
             raise UnknownNameError(f"unknown measures {unknown}; choose from {sorted(MEASURES)}")
-        if not 1 <= self.max_faults <= n - 1:
+        if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, Integral) \
+                or not 1 <= self.max_faults <= n - 1:
             raise InputError(f"the fault-set size must be in 1..{n - 1} for {n} joints, got {self.max_faults}")
         if not np.isfinite(self.speed) or self.speed <= 0:
             raise InputError(f"the task speed must be positive, got {self.speed}")

@@ -137,6 +137,9 @@ def _client(scheduler, workers: int | None, timeout: float):
     except ImportError as exc:  # pragma: no cover
         raise store.missing_extra(exc) from None
     if not isinstance(scheduler, str):
+        if not isinstance(scheduler, Client):
+            raise InputError(f"scheduler must be threads, local, an address or a distributed.Client, got "
+                             f"{type(scheduler).__name__}")
         yield scheduler  # a Client the caller owns
         return
     if scheduler == "local":
@@ -223,11 +226,15 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
     -------
     AtlasRun
     """
+    if not (hasattr(arm, "n") and hasattr(arm, "jacobian")):
+        raise InputError(f"arm must be an arm (ftqp.models, a DHArm or a URDF arm), got {type(arm).__name__}")
+    # Every argument is checked before the store is created: a bad one must leave no half-made atlas.
+    samples = whole_number(samples, "samples", 1)
+    chunk_size = whole_number(chunk_size, "chunk_size", 1)
+    seed = whole_number(seed, "seed", 0)
     task = (task or Task(**task_fields)).checked(arm)
     sampler = _sampler(sampler)
     count = sample_count(sampler, int(samples), arm.n)
-    if int(chunk_size) < 1:
-        raise InputError(f"chunk_size must be at least 1, got {chunk_size}")
     if workers is not None:
         whole_number(workers, "workers", 1)
     if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and np.isfinite(timeout)

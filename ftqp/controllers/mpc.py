@@ -56,6 +56,13 @@ class MPCWeights:
     feedback: float = 20.0
     regularisation: float = 1e-9
 
+    def __post_init__(self) -> None:
+        for name in ("velocity", "feedback", "regularisation"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                    or not (np.isfinite(value) and value >= 0):
+                raise InputError(f"MPCWeights.{name} must be a finite number >= 0, got {value!r}")
+
 
 @dataclass
 class MPCController(Controller):
@@ -130,6 +137,8 @@ class MPCController(Controller):
         self.horizon = int(h)
         check_plugin(self.plugin)
         self.layout = pick_layout(self.plugin, self.layout)
+        if not isinstance(self.weights, MPCWeights):
+            raise InputError(f"weights must be an MPCWeights, got {type(self.weights).__name__}")
         if self.jacobian not in JACOBIANS:
             raise InputError(f"unknown mpc jacobian mode {self.jacobian!r}; use one of {JACOBIANS}")
         if self.options is not None and not isinstance(self.options, dict):

@@ -192,6 +192,10 @@ def _blocks(cols: np.ndarray):
         yield cols[start:start + BLOCK]
 
 
+SVD_REFINEMENTS = 4
+"""Refinements of a face solve on the SVD route (ill-conditioned or rank-deficient faces); one on the Gram route."""
+
+
 class FaceStack:
     """``pinv(J_F)`` of ``C`` faces, stored transposed as ``(m, n, C)``, zero on the columns of non-free joints.
 
@@ -209,6 +213,7 @@ class FaceStack:
         k = np.count_nonzero(free, axis=0)
         self.pinv_t = np.zeros((m, n, C))
         self.rank = np.zeros(C, dtype=int)
+        self.svd = np.zeros(C, dtype=bool)
         done = k == 0
         for fat in _blocks(np.flatnonzero((k >= m) & ~done)):
             self._fat(fat, m, scale[fat], done)
@@ -266,11 +271,25 @@ class FaceStack:
         pinv_t = (U * inv_s[:, None, :]) @ Vt  # (c, m, n)
         self.pinv_t[:, :, rest] = pinv_t.transpose(1, 2, 0) * free
         self.rank[rest] = np.count_nonzero(keep, axis=1)
+        self.svd[rest] = True
 
     def solve(self, r: np.ndarray) -> np.ndarray:
-        """``pinv(J_F) r`` per member, refined once: (m, C) -> (n, C)."""
+        """``pinv(J_F) r`` per member, refined once, the SVD route's members :data:`SVD_REFINEMENTS` times: (m, C) ->
+        (n, C).
+
+        The explicit pseudoinverse of an ill-conditioned face amplifies the rounding of a large ``r`` (the held
+        joints' contribution, when ``u`` is far larger than ``b``) into every direction: at cond(J_F) = 5e11 one
+        refinement left a jump of 2.6 where the face's optimum has 1e-4 (tests/test_trust_campaign.py). Each
+        further one shrinks that error by about ``cond eps``.
+        """
         u = mat_t_vec(self.pinv_t, r)
         u += mat_t_vec(self.pinv_t, r - mat_vec(self.Jz, u))
+        if self.svd.any():
+            S = np.flatnonzero(self.svd)
+            pinv_t, Jz, r_S, u_S = self.pinv_t[:, :, S], self.Jz[:, :, S], r[:, S], u[:, S]
+            for _ in range(SVD_REFINEMENTS - 1):
+                u_S += mat_t_vec(pinv_t, r_S - mat_vec(Jz, u_S))
+            u[:, S] = u_S
         return u
 
     def dual(self, v: np.ndarray) -> np.ndarray:
@@ -319,7 +338,7 @@ class FaceStack:
     def take(self, cols: np.ndarray) -> FaceStack:
         out = object.__new__(FaceStack)
         out.Jz, out.pinv_t = take(self.Jz, cols), take(self.pinv_t, cols)
-        out.rank, out.full_row_rank = self.rank[cols], self.full_row_rank[cols]
+        out.rank, out.full_row_rank, out.svd = self.rank[cols], self.full_row_rank[cols], self.svd[cols]
         return out
 
 

@@ -35,13 +35,14 @@ from __future__ import annotations
 import copy
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from numbers import Real
 
 import numpy as np
 
+from .._validation import brief
 from ..controllers import Controller, StepState, make_controller, pinv_solve
 from ..errors import InputError, MissingExtraError, ShapeError, UnknownNameError
 from ..fault import Fault
@@ -97,12 +98,20 @@ def _prepare(arm, trajectory, q0, faults, dt, feedback, nominal) -> _Run:
     """Validate the settings and sample the reference (raises before any step runs)."""
     if not isinstance(trajectory, Trajectory):
         raise InputError(f"trajectory must be an ftqp.simulation Trajectory, got {type(trajectory).__name__}")
+    if not (hasattr(arm, "n") and hasattr(arm, "jacobian")):
+        raise InputError(f"arm must be an arm (ftqp.models, a DHArm or a URDF arm), got {type(arm).__name__}")
     n, duration = arm.n, trajectory.duration
     dt = check_dt(dt, duration)
+    if isinstance(faults, (str, bytes)) or not isinstance(faults, Iterable):
+        raise InputError(f"faults must be a sequence of Lock(joint, time) items, got {brief(faults)}")
     schedule = check_schedule(faults, n, duration, dt)
-    q0 = np.asarray(q0, dtype=float)
-    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
-        raise InputError(f"q0 must be {n} finite joint positions (rad), got {q0!r}")
+    given = q0
+    try:
+        q0 = np.asarray(q0, dtype=float)
+    except (TypeError, ValueError):
+        q0 = None
+    if q0 is None or q0.shape != (n,) or not np.all(np.isfinite(q0)):
+        raise InputError(f"q0 must be {n} finite joint positions (rad), got {brief(given)}")
     feedback = check_feedback(feedback, dt)
     if nominal not in NOMINALS:
         raise UnknownNameError(f"unknown nominal controller {nominal!r}; use one of {NOMINALS}")
