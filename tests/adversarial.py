@@ -59,10 +59,10 @@ def _box_around(rng, u_cf: np.ndarray, n: int, healthy: list[int], qd: np.ndarra
     return {"dqd_max": np.maximum(-lo, hi)}
 
 
-def _very_ill(rng, seed: int) -> Case:
+def _very_ill(rng, seed: int, cond_range: tuple[float, float] = VERY_ILL_COND) -> Case:
     m = int(rng.integers(2, 7))
     h = int(rng.integers(2, 8))
-    J_H = _with_condition(rng, m, h, _log_uniform(rng, *VERY_ILL_COND)) * _log_uniform(rng, -1.0, 1.0)
+    J_H = _with_condition(rng, m, h, _log_uniform(rng, *cond_range)) * _log_uniform(rng, -1.0, 1.0)
     J, locked = _locked_part(rng, J_H, int(rng.integers(1, 3)))
     qd = rng.standard_normal(J.shape[1])
     healthy = [k for k in range(J.shape[1]) if k not in locked]
@@ -194,10 +194,13 @@ _MAKERS = {
 }
 
 
-def make_case(seed: int, family: str | None = None) -> Case:
-    """The adversarial case of ``seed`` (family drawn from the seed unless given)."""
+def make_case(seed: int, family: str | None = None, cond_range: tuple[float, float] | None = None) -> Case:
+    """The adversarial case of ``seed`` (family drawn from the seed unless given); ``cond_range``, log10 of
+    cond(J_H), replaces :data:`VERY_ILL_COND` for the ``very_ill`` family."""
     rng = np.random.default_rng([20261216, seed])
     family = family or str(rng.choice(FAMILIES))
+    if cond_range is not None and family == "very_ill":
+        return _very_ill(rng, seed, cond_range)
     return _MAKERS[family](rng, seed)
 
 

@@ -113,3 +113,11 @@ def test_batch_face_solves_are_as_accurate_as_the_scalar_ones(m):
         jump_batch = np.linalg.norm(J[:, :, c] @ u[:, c] - r[:, c])
         rounding = 64 * m * np.finfo(float).eps * scale[c] * np.abs(u[:, c]).max()
         assert jump_batch <= jump_scalar + rounding, (c, jump_batch, jump_scalar, rounding)
+
+
+def test_solve_batch_near_the_rank_threshold():
+    """cond(J_H) 1e11..1e14.5, where the face solve's refinements need not converge: such members go to the
+    scalar certificate (a jump of 54 ||b|| above the optimum was labelled optimal at seed 200440)."""
+    cases = [adversarial.make_case(seed, "very_ill", cond_range=(11.0, 14.5)) for seed in range(200_400, 200_500)]
+    outcomes = trust_campaign.batch_part(cases)
+    assert all(o.kind == "ok" for o in outcomes), _report(outcomes)

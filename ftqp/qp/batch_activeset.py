@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .activeset import FEAS_RTOL
-from .batch_certificate import FaceStack, Members, check, mat_vec, take
+from .activeset import DUAL_RTOL, FEAS_RTOL
+from .batch_certificate import FaceStack, Members, check, mat_t_vec, mat_vec, take
 
 CERTIFIED, UNDECIDED, EXHAUSTED = 0, 1, 2
 """Outcomes of a member: certified, needs the scalar certificate's linear program, out of steps."""
@@ -127,6 +127,21 @@ def hold_violators(mem: Members, x0: np.ndarray, act0: np.ndarray) -> tuple[np.n
     return x, act, rounds
 
 
+def _unsettled(mem: Members, face: FaceStack, x: np.ndarray) -> np.ndarray:
+    """Members on the SVD route whose ``x`` is not yet their face's optimum: one more refinement step,
+    ``x_F - pinv(J_F) w``, would lower the jump by more than stage 1's tolerance. Near cond(J_F) = 1/eps the
+    refinements of :meth:`FaceStack.solve` need not converge; the scalar certificate decides those members
+    (a jump of 54 ||b|| above the optimum was labelled optimal at cond 1e14, tests/test_trust_campaign.py)."""
+    out = np.zeros(x.shape[1], dtype=bool)
+    S = np.flatnonzero(face.svd)
+    if S.size:
+        w_S = mat_vec(mem.J[:, :, S], x[:, S]) - mem.b[:, S]
+        after = w_S - mat_vec(face.Jz[:, :, S], mat_t_vec(face.pinv_t[:, :, S], w_S))
+        tol1 = DUAL_RTOL * mem.b_norm[S] + mem.noise[S] * mem.scale[S] * np.abs(x[:, S]).max(axis=0)
+        out[S] = np.sqrt(np.einsum("mc,mc->c", w_S, w_S)) - np.sqrt(np.einsum("mc,mc->c", after, after)) > tol1
+    return out
+
+
 def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Outcome:
     """The certified optimum of each member, by active-set steps from the feasible ``x0`` (n, C) holding ``act0``.
 
@@ -162,7 +177,12 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
             mem_K = mem.take(K)
             x_K = np.minimum(np.maximum(take(p, K), mem_K.lb), mem_K.ub)
             x[:, K] = x_K
-            decision = check(mem_K, face.take(K), x_K, take(act, K), take(frozen, K))
+            face_K = face.take(K)
+            decision = check(mem_K, face_K, x_K, take(act, K), take(frozen, K))
+            unsettled = _unsettled(mem_K, face_K, x_K)
+            decision.undecided |= unsettled
+            decision.certified &= ~unsettled
+            decision.release[unsettled] = -1
             rel = decision.release >= 0
             R = K[rel]
             act[decision.release[rel], R] = 0

@@ -274,14 +274,10 @@ class FaceStack:
         self.svd[rest] = True
 
     def solve(self, r: np.ndarray) -> np.ndarray:
-        """``pinv(J_F) r`` per member, refined once, the SVD route's members :data:`SVD_REFINEMENTS` times: (m, C) ->
-        (n, C).
+        """``pinv(J_F) r`` per member, refined once, on the SVD route :data:`SVD_REFINEMENTS` times: (m, C) -> (n, C).
 
-        The explicit pseudoinverse of an ill-conditioned face amplifies the rounding of a large ``r`` (the held
-        joints' contribution, when ``u`` is far larger than ``b``) into every direction: at cond(J_F) = 5e11 one
-        refinement left a jump of 2.6 where the face's optimum has 1e-4 (tests/test_trust_campaign.py). Each
-        further one shrinks that error by about ``cond eps``.
-        """
+        The explicit pseudoinverse of an ill-conditioned face turns the rounding of a large ``r`` into errors in
+        every direction (at cond 5e11 one refinement left a jump of 2.6 where the optimum has 1e-4)."""
         u = mat_t_vec(self.pinv_t, r)
         u += mat_t_vec(self.pinv_t, r - mat_vec(self.Jz, u))
         if self.svd.any():

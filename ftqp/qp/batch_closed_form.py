@@ -91,7 +91,7 @@ def closed_form(J: np.ndarray, qd: np.ndarray, mask: np.ndarray, lb: np.ndarray,
         else:
             Jt = np.ascontiguousarray(J.transpose(1, 2, 0))
             b_t = mat_vec(Jt, np.where(mask, qd, 0.0).T)
-            Jt *= healthy.T
+            Jt = Jt * healthy.T  # not in place: for one member the transposed view is contiguous, the caller's J
             nJ = np.sqrt(np.einsum("mnc,mnc->c", Jt, Jt))
             u_t = batch_certificate.closed_form(Jt, b_t, healthy.T, nJ)
             out = ClosedForms(u_t.T, (mat_vec(Jt, u_t) - b_t).T, b_t.T, Jt)
