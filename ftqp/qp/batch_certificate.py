@@ -30,33 +30,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .activeset import DUAL_RTOL
-from .linalg import GRAM_COND_LIMIT
-
-_EPS = np.finfo(float).eps
-
-
-def default_rtol(m: int, h: np.ndarray) -> np.ndarray:
-    """:func:`ftqp.closed_form.default_rtol` per member: ``max(m, h) * eps``."""
-    return np.maximum(m, h) * _EPS
-
-
-def take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """The members ``cols`` (an index or boolean array over the last axis) of ``a``, in the same layout.
-
-    ``a[..., cols]`` would return them member-major (each member's entries together), and every later step
-    would then read its vectors over the members with a large stride.
-    """
-    return np.compress(cols, a, axis=-1) if cols.dtype == bool else np.take(a, cols, axis=-1)
-
-
-def mat_vec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A x`` per member: (p, q, C) and (q, C) -> (p, C)."""
-    return np.einsum("pqc,qc->pc", A, x)
-
-
-def mat_t_vec(A: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``A^T y`` per member: (p, q, C) and (p, C) -> (q, C)."""
-    return np.einsum("pqc,pc->qc", A, y)
+from .batch_linalg import blocks, cholesky, default_rtol, gram, inverse, mat_t_vec, mat_vec, take, well_conditioned
 
 
 @dataclass
@@ -95,103 +69,6 @@ class Members:
         return Members(*(take(getattr(self, f.name), cols) for f in fields(self)))
 
 
-def _cond_ok(tr: np.ndarray, log_det: np.ndarray, p: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """:func:`ftqp.qp.linalg._well_conditioned` per member, from the trace and log-determinant of a p x p Gram
-    matrix (``cond(G) <= tr(G) (tr(G) / (p - 1))^(p - 1) / det(G)``)."""
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        q = np.maximum(p - 1, 1)
-        log_bound = np.log(tr) + (p - 1) * np.log(tr / q) - log_det
-        lower = np.where(p == 1, tr, tr / (p * np.exp(np.minimum(log_bound, 700.0))))
-    return (tr > 0.0) & (lower * GRAM_COND_LIMIT > np.maximum(tr, scale * scale))
-
-
-def _gram(A: np.ndarray, rows: bool) -> np.ndarray:
-    """``A A^T`` (``rows``) or ``A^T A`` per member of ``A`` (p, q, C), one vector operation per entry."""
-    M = A if rows else A.transpose(1, 0, 2)
-    p = M.shape[0]
-    G = np.empty((p, p, M.shape[2]))
-    for i in range(p):
-        G[i, : i + 1] = np.einsum("kc,jkc->jc", M[i], M[: i + 1])
-        G[: i, i] = G[i, : i]
-    return G
-
-
-def _cholesky(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cholesky factors ``L`` (p, p, C) of ``C`` symmetric matrices, which are positive definite, and ``log det``."""
-    p, _, C = G.shape
-    L = np.zeros_like(G)
-    ok = np.ones(C, dtype=bool)
-    log_det = np.zeros(C)
-    for j in range(p):
-        s = G[j, j] - np.einsum("kc,kc->c", L[j, :j], L[j, :j])
-        ok &= s > 0.0
-        d = np.sqrt(np.where(s > 0.0, s, 1.0))
-        L[j, j] = d
-        log_det += 2.0 * np.log(d)
-        if j + 1 < p:
-            L[j + 1:, j] = (G[j + 1:, j] - np.einsum("ikc,kc->ic", L[j + 1:, :j], L[j, :j])) / d
-    return L, ok, log_det
-
-
-def _inverse(L: np.ndarray) -> np.ndarray:
-    """``G^{-1} = L^{-T} L^{-1}`` (p, p, C) from the factors of :func:`_cholesky`."""
-    p = L.shape[0]
-    Linv = np.zeros_like(L)
-    for i in range(p):
-        Linv[i, i] = 1.0 / L[i, i]
-        if i:
-            Linv[i, :i] = -np.einsum("kc,kjc->jc", L[i, :i], Linv[:i, :i]) * Linv[i, i]
-    return np.einsum("kic,kjc->ijc", Linv, Linv)
-
-
-def _cholesky_solve(L: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``G^{-1} r`` per member from the factors ``L`` (p, p, C) of :func:`_cholesky`: (p, C) -> (p, C)."""
-    p = L.shape[0]
-    y = np.empty_like(r)
-    for i in range(p):
-        y[i] = (r[i] - np.einsum("kc,kc->c", L[i, :i], y[:i])) / L[i, i]
-    for i in reversed(range(p)):
-        y[i] = (y[i] - np.einsum("kc,kc->c", L[i + 1:, i], y[i + 1:])) / L[i, i]
-    return y
-
-
-def closed_form(J: np.ndarray, b: np.ndarray, healthy: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """``pinv(J_H) b`` (Eq. 56) of ``C`` members, (m, n, C) with zero locked columns and (m, C) -> (n, C).
-
-    :meth:`FaceStack.solve` on the faces of all healthy joints, without forming ``pinv``: a member of full row
-    rank whose ``J_H J_H^T`` passes the conditioning test, ``J_H^T G^{-1} b`` by its Cholesky factor, refined
-    once; the others through :class:`FaceStack` (skinny faces, the SVD).
-    """
-    m, n, C = J.shape
-    u = np.empty((n, C))
-    k = np.count_nonzero(healthy, axis=0)
-    done = np.zeros(C, dtype=bool)
-    for cols in _blocks(np.flatnonzero(k >= m)):
-        # Usually a run of members: a view, not a copy.
-        part = slice(cols[0], cols[-1] + 1) if cols[-1] - cols[0] + 1 == cols.size else cols
-        Jc, bc = J[..., part], b[..., part]
-        G = _gram(Jc, rows=True)
-        L, ok, log_det = _cholesky(G)
-        ok &= _cond_ok(np.einsum("iic->c", G), log_det, np.full(cols.size, m), scale[cols])
-        x = mat_t_vec(Jc, _cholesky_solve(L, bc))
-        x += mat_t_vec(Jc, _cholesky_solve(L, bc - mat_vec(Jc, x)))
-        u[:, cols[ok]] = x[:, ok]
-        done[cols[ok]] = True
-    rest = np.flatnonzero(~done)
-    if rest.size:
-        u[:, rest] = FaceStack(take(J, rest), take(healthy, rest), scale[rest]).solve(take(b, rest))
-    return u
-
-
-BLOCK = 2048
-"""Members per block of a face's Gram route: its dozen temporaries of (p, p, block) stay in cache."""
-
-
-def _blocks(cols: np.ndarray):
-    for start in range(0, cols.size, BLOCK):
-        yield cols[start:start + BLOCK]
-
-
 SVD_REFINEMENTS = 4
 """Refinements of a face solve on the SVD route (ill-conditioned or rank-deficient faces); one on the Gram route."""
 
@@ -215,29 +92,29 @@ class FaceStack:
         self.rank = np.zeros(C, dtype=int)
         self.svd = np.zeros(C, dtype=bool)
         done = k == 0
-        for fat in _blocks(np.flatnonzero((k >= m) & ~done)):
+        for fat in blocks(np.flatnonzero((k >= m) & ~done)):
             self._fat(fat, m, scale[fat], done)
-        for skinny in _blocks(np.flatnonzero((k < m) & ~done)):
+        for skinny in blocks(np.flatnonzero((k < m) & ~done)):
             self._skinny(skinny, k[skinny], take(free, skinny), scale[skinny], done)
         rest = np.flatnonzero(~done)
         if rest.size:
             self._svd(rest, m, k[rest], scale[rest], take(free, rest))
         self.full_row_rank = self.rank == m
 
-    def _gram_route(self, cols, G, p, scale, done, tr) -> np.ndarray | None:
+    def _gram_route(self, cols, G, p, scale, done, tr, bordered=0) -> np.ndarray | None:
         """Members ``cols`` whose Gram matrix ``G`` (rank ``p``, trace ``tr``) is well conditioned: ``(their mask,
         G^{-1})``."""
-        L, ok, log_det = _cholesky(G)
-        ok &= _cond_ok(tr, log_det, p, scale)
+        L, ok, log_det = cholesky(G)
+        ok = well_conditioned(L, ok, log_det, p, scale, tr, bordered)
         if not ok.any():
             return ok, None
         done[cols[ok]] = True
-        return ok, _inverse(take(L, ok))
+        return ok, inverse(take(L, ok))
 
     def _fat(self, cols, m, scale, done) -> None:
         """Right inverses ``J_F^T G^{-1}``, ``G = J_F J_F^T``: ``pinv^T = G^{-1} J_F``."""
         Jz = take(self.Jz, cols)
-        G = _gram(Jz, rows=True)
+        G = gram(Jz, rows=True)
         ok, Ginv = self._gram_route(cols, G, np.full(cols.size, m), scale, done, np.einsum("iic->c", G))
         if Ginv is not None:
             self.pinv_t[:, :, cols[ok]] = np.einsum("ijc,jnc->inc", Ginv, take(Jz, ok))
@@ -252,11 +129,11 @@ class FaceStack:
         elsewhere: no gathering of the free columns, no group per ``k``.
         """
         Jz = take(self.Jz, cols)
-        G = _gram(Jz, rows=False)
+        G = gram(Jz, rows=False)
         tr = np.einsum("iic->c", G)
         n = G.shape[0]
         G[np.arange(n), np.arange(n)] += ~free
-        ok, Ginv = self._gram_route(cols, G, k, scale, done, tr)
+        ok, Ginv = self._gram_route(cols, G, k, scale, done, tr, G.shape[0] - k)
         if Ginv is None:
             return
         good = cols[ok]
@@ -441,4 +318,4 @@ def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen:
     return Decision(release, certified, undecided, np.where(first, violation1, np.maximum(violation1, violation2)))
 
 
-__all__ = ["Decision", "FaceStack", "Members", "check", "closed_form", "mat_t_vec", "mat_vec", "take"]
+__all__ = ["Decision", "FaceStack", "Members", "check", "mat_t_vec", "mat_vec", "take"]

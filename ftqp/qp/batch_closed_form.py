@@ -9,8 +9,8 @@ of the problem as given, bit for bit. :func:`closed_form` computes it from the d
 only the other members first: the stack is not copied to be scaled.
 
 Up to 3 task rows the closed form is :func:`ftqp.closed_form_batch` (its right inverse written out); beyond,
-:func:`ftqp.qp.batch_certificate.closed_form` (the face of the healthy joints, one Cholesky factor per member
-in the structure-of-arrays layout), as ftqp.solve's fast path takes its :class:`~ftqp.qp.linalg.Face`.
+:func:`soa_closed_form` (the face of the healthy joints, one Cholesky factor per member in the
+structure-of-arrays layout), as ftqp.solve's fast path takes its :class:`~ftqp.qp.linalg.Face`.
 """
 
 from __future__ import annotations
@@ -19,15 +19,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..batch import closed_form_batch
+from ..batch import closed_form_batch, row_norms
 from ..errors import InputError
-from . import batch_certificate
-from .batch_certificate import mat_vec, take
+from .batch_certificate import FaceStack
+from .batch_linalg import blocks, cholesky, cholesky_solve, gram, mat_t_vec, mat_vec, take, well_conditioned
 
 
 @dataclass
 class ClosedForms:
-    """The closed forms of a stack (unnormalised units), member ``i`` along the first axis.
+    """The closed forms of a stack (unnormalised units), member ``i`` along the first axis, with the velocities
+    after the fault and the jump norms (without overflow: :func:`ftqp.batch.row_norms`).
 
     ``soa`` is the members' ``J`` with zeros on the locked columns as a structure of arrays (m, n, B), where
     the route built it (more than 3 task rows), else None.
@@ -36,6 +37,8 @@ class ClosedForms:
     u: np.ndarray
     jump: np.ndarray
     b: np.ndarray
+    qd_after: np.ndarray
+    jump_norm: np.ndarray
     soa: np.ndarray | None
 
 
@@ -73,6 +76,34 @@ def soa(J: np.ndarray, healthy: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(J.transpose(1, 2, 0)) * healthy.T
 
 
+def soa_closed_form(J: np.ndarray, b: np.ndarray, healthy: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``pinv(J_H) b`` (Eq. 56) of ``C`` members, (m, n, C) with zero locked columns and (m, C) -> (n, C).
+
+    :meth:`FaceStack.solve` on the faces of all healthy joints, without forming ``pinv``: a member of full row
+    rank whose ``J_H J_H^T`` passes the conditioning test, ``J_H^T G^{-1} b`` by its Cholesky factor, refined
+    once; the others through :class:`FaceStack` (skinny faces, the SVD).
+    """
+    m, n, C = J.shape
+    u = np.empty((n, C))
+    k = np.count_nonzero(healthy, axis=0)
+    done = np.zeros(C, dtype=bool)
+    for cols in blocks(np.flatnonzero(k >= m)):
+        # Usually a run of members: a view, not a copy.
+        part = slice(cols[0], cols[-1] + 1) if cols[-1] - cols[0] + 1 == cols.size else cols
+        Jc, bc = J[..., part], b[..., part]
+        G = gram(Jc, rows=True)
+        L, ok, log_det = cholesky(G)
+        ok = well_conditioned(L, ok, log_det, np.full(cols.size, m), scale[cols], np.einsum("iic->c", G))
+        x = mat_t_vec(Jc, cholesky_solve(L, bc))
+        x += mat_t_vec(Jc, cholesky_solve(L, bc - mat_vec(Jc, x)))
+        u[:, cols[ok]] = x[:, ok]
+        done[cols[ok]] = True
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        u[:, rest] = FaceStack(take(J, rest), take(healthy, rest), scale[rest]).solve(take(b, rest))
+    return u
+
+
 def _moderate(nJ: np.ndarray, nb: np.ndarray) -> np.ndarray:
     """Members whose closed form needs no normalisation (the module docstring's range); NaN and inf fail."""
     return (nJ > 2.0**-100) & (nJ < 2.0**100) & ((nb == 0.0) | (nb > 2.0**-600)) & (nb < 2.0**300)
@@ -87,14 +118,15 @@ def closed_form(J: np.ndarray, qd: np.ndarray, mask: np.ndarray, lb: np.ndarray,
         if J.shape[1] <= 3:
             nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
             cf = closed_form_batch(J, qd, mask)
-            out = ClosedForms(cf.u, cf.jump, cf.lost_contribution, None)
+            out = ClosedForms(cf.u, cf.jump, cf.lost_contribution, cf.qd_after, cf.jump_norm, None)
         else:
             Jt = np.ascontiguousarray(J.transpose(1, 2, 0))
             b_t = mat_vec(Jt, np.where(mask, qd, 0.0).T)
             Jt = Jt * healthy.T  # not in place: for one member the transposed view is contiguous, the caller's J
             nJ = np.sqrt(np.einsum("mnc,mnc->c", Jt, Jt))
-            u_t = batch_certificate.closed_form(Jt, b_t, healthy.T, nJ)
-            out = ClosedForms(u_t.T, (mat_vec(Jt, u_t) - b_t).T, b_t.T, Jt)
+            u_t = soa_closed_form(Jt, b_t, healthy.T, nJ)
+            jump = (mat_vec(Jt, u_t) - b_t).T
+            out = ClosedForms(u_t.T, jump, b_t.T, np.where(mask, 0.0, qd + u_t.T), row_norms(jump), Jt)
         nb = np.sqrt(np.einsum("cm,cm->c", out.b, out.b))
     odd = np.flatnonzero(~_moderate(nJ, nb))
     if odd.size:
@@ -123,10 +155,13 @@ def _normalised(J, qd, mask, lb, ub, out: ClosedForms, odd: np.ndarray) -> None:
     else:
         Jn = take(out.soa, odd) / s_J
         b_n = b.T / (s_J * s_u)
-        u_t = batch_certificate.closed_form(Jn, b_n, ~mask.T, nJ / s_J)
+        u_t = soa_closed_form(Jn, b_n, ~mask.T, nJ / s_J)
         u_n, jump_n = u_t.T, (mat_vec(Jn, u_t) - b_n).T
     out.u[odd] = u_n * s_u[:, None]
     out.jump[odd] = jump_n * (s_J * s_u)[:, None]
+    out.qd_after[odd] = np.where(mask, 0.0, qd + out.u[odd])
+    with np.errstate(over="ignore"):  # squares beyond the range: computed again by row_norms
+        out.jump_norm[odd] = row_norms(out.jump[odd])
 
 
-__all__ = ["ClosedForms", "closed_form", "power_of_two", "scalings", "soa"]
+__all__ = ["ClosedForms", "closed_form", "power_of_two", "scalings", "soa", "soa_closed_form"]

@@ -159,19 +159,21 @@ def _check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return J, qd, mask
 
 
-def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
-    """``None``, one shared :class:`Limits` (sized to ``n``) or one entry per member, checked."""
+def _limits_list(limits, B: int, n: int):
+    """``None``, one shared :class:`Limits` (sized to ``n``) or one entry per member, checked; for a sequence,
+    also the members' bounds data (:func:`_bound_data`)."""
     if limits is None:
-        return None
+        return None, None
     if isinstance(limits, Limits):
-        return limits.for_joints(n)
+        return limits.for_joints(n), None
     if not isinstance(limits, Sequence) or isinstance(limits, str):
         raise LimitsError(f"limits must be an ftqp.Limits, None or a sequence of them, got {type(limits).__name__}")
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
+    if set(map(type, limits)) == {Limits} and set(map(_size, limits)) == {n}:
+        # Every entry a Limits sized for these joints: nothing to check member by member.
+        return limits, _stacked([lim.bound_data for lim in limits], n)
     out = list(limits)
-    if set(map(type, out)) == {Limits} and set(map(attrgetter("n"), out)) == {n}:
-        return out  # every entry a Limits sized for these joints: nothing to check member by member
     for i, lim in enumerate(out):
         if lim is None:
             continue
@@ -179,13 +181,16 @@ def _limits_list(limits, B: int, n: int) -> list[Limits | None] | Limits | None:
             raise LimitsError(f"limits[{i}] must be an ftqp.Limits or None, got {type(lim).__name__}")
         if lim.n != n:
             out[i] = lim.for_joints(n)
-    return out
+    return out, _bound_data(out, n)
+
+
+_size = attrgetter("n")
 
 
 # Bounds -------------------------------------------------------------------------------------------------
 
 
-def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
+def _bounds(limits, data, qd: np.ndarray, mask: np.ndarray):
     """``lb, ub`` (B, n) on ``u`` (0 on locked joints), infeasible members' errors and settled conflicts.
 
     As :meth:`ftqp.Limits.resolve`, vectorised: ``max(after_min - qd, -dqd_max) <= u <= min(after_max - qd,
@@ -198,14 +203,16 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
         if isinstance(limits, Limits):
             lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
         else:
-            data = _bound_data(limits, n)
             lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
-        lb = np.maximum(lo - qd, -dq)
-        ub = np.minimum(hi - qd, dq)
-    lb[mask] = 0.0
-    ub[mask] = 0.0
+        lb = np.subtract(lo, qd)
+        np.maximum(lb, np.negative(dq), out=lb)
+        ub = np.subtract(hi, qd)
+        np.minimum(ub, dq, out=ub)
+    np.copyto(lb, 0.0, where=mask)
+    np.copyto(ub, 0.0, where=mask)
     infeasible, conflicts = {}, {}
-    for i in np.flatnonzero((lb > ub).any(axis=1)).tolist():
+    empty = lb > ub
+    for i in np.flatnonzero(empty.any(axis=1)).tolist() if empty.any() else ():
         lim = limits if isinstance(limits, Limits) else limits[i]
         healthy = np.flatnonzero(~mask[i])
         try:
@@ -221,18 +228,15 @@ def _bounds(limits, qd: np.ndarray, mask: np.ndarray):
 
 
 def _bound_data(limits: list[Limits | None], n: int) -> np.ndarray:
-    """The members' :attr:`ftqp.Limits.bound_data` stacked, shape (B, 3, n) (None: unbounded).
+    """The members' :attr:`ftqp.Limits.bound_data` stacked, shape (B, 3, n) (None: unbounded)."""
+    unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
+    return _stacked([unbounded if lim is None else lim.bound_data for lim in limits], n)
 
-    One ``bytes.join`` of the members' (3, n) blocks: a copy at memory speed, where ``np.array`` of a list of
-    small arrays pays several times more per member.
-    """
-    try:
-        blocks = [lim.bound_data for lim in limits]
-    except AttributeError:  # None entries
-        unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
-        blocks = [unbounded if lim is None else lim.bound_data for lim in limits]
-    raw = b"".join(blocks)  # each block float64, C-ordered, (3, n): sized by _limits_list
-    return np.frombuffer(raw, dtype=float).reshape(len(blocks), 3, n)
+
+def _stacked(blocks: list[np.ndarray], n: int) -> np.ndarray:
+    """Float64 (3, n) blocks, C-ordered, as one (B, 3, n) array: one ``bytes.join``, a copy at memory speed,
+    where ``np.array`` of a list of small arrays pays several times more per member."""
+    return np.frombuffer(b"".join(blocks), dtype=float).reshape(len(blocks), 3, n)
 
 
 # The call -----------------------------------------------------------------------------------------------
@@ -283,8 +287,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     B, _, n = J.shape
     steps = activeset.max_steps(n) if max_steps is None else count(max_steps, "max_steps")
     solver = registry.check(solver)
-    limits = _limits_list(limits, B, n)
-    lb, ub, infeasible, conflicts = _bounds(limits, qd, mask)
+    limits, data = _limits_list(limits, B, n)
+    lb, ub, infeasible, conflicts = _bounds(limits, data, qd, mask)
     healthy = ~mask
     cf = batch_closed_form.closed_form(J, qd, mask, lb, ub)
     u, jump, b = cf.u, cf.jump, cf.b
@@ -318,8 +322,11 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     status[~certified] = MemberStatus.UNCERTIFIED
     status[bad] = MemberStatus.INFEASIBLE
     u[bad], jump[bad], act[bad] = np.nan, np.nan, 0
-    return BatchQPResult(u=u, qd_after=np.where(mask, 0.0, qd + u), jump=jump,
-                         jump_norm=_jump_norms(jump), lost_contribution=b, status=status,
+    qd_after, jump_norm = cf.qd_after, cf.jump_norm
+    redo = np.flatnonzero(~inside | bad)
+    qd_after[redo] = np.where(mask[redo], 0.0, qd[redo] + u[redo])
+    jump_norm[redo] = _jump_norms(jump[redo])
+    return BatchQPResult(u=u, qd_after=qd_after, jump=jump, jump_norm=jump_norm, lost_contribution=b, status=status,
                          active=act, fast_path=inside, fell_back=fell_back, iterations=iterations,
                          infeasible=infeasible, conflicts=conflicts)
 
@@ -352,11 +359,22 @@ def _active_codes(active: list) -> np.ndarray:
 
 
 def _active_within(u, lb, ub, healthy, rtol: float = 1e-9) -> np.ndarray:
-    """:meth:`ftqp.QPProblem.active` per member: which bound each healthy joint sits on."""
-    tol_lo = rtol * (1.0 + np.minimum(np.abs(lb), 1e300))
-    tol_hi = rtol * (1.0 + np.minimum(np.abs(ub), 1e300))
-    act = (u >= ub - tol_hi).astype(np.int8) - (u <= lb + tol_lo)
-    return np.where(healthy, act, 0).astype(np.int8)
+    """:meth:`ftqp.QPProblem.active` per member: which bound each healthy joint sits on, within
+    ``rtol (1 + min(|bound|, 1e300))``."""
+    t = np.abs(ub)
+    np.minimum(t, 1e300, out=t)
+    t += 1.0
+    t *= rtol
+    np.subtract(ub, t, out=t)
+    act = (u >= t).view(np.int8)
+    np.abs(lb, out=t)
+    np.minimum(t, 1e300, out=t)
+    t += 1.0
+    t *= rtol
+    t += lb
+    act -= (u <= t).view(np.int8)
+    act *= healthy
+    return act
 
 
 __all__ = ["BatchQPResult", "MemberStatus", "solve_batch"]
