@@ -27,8 +27,8 @@ def test_factor_solve_and_inverse_against_numpy():
     assert ok.all()
     np.testing.assert_allclose(log_det, np.linalg.slogdet(G.transpose(2, 0, 1))[1], rtol=1e-12)
     r = rng.standard_normal((6, 50))
-    np.testing.assert_allclose(batch_linalg.cholesky_solve(L, r).T, np.linalg.solve(G.transpose(2, 0, 1), r.T[..., None])[..., 0],
-                               rtol=1e-10)
+    ref = np.linalg.solve(G.transpose(2, 0, 1), r.T[..., None])[..., 0]
+    np.testing.assert_allclose(batch_linalg.cholesky_solve(L, r).T, ref, rtol=1e-10)
     np.testing.assert_allclose(batch_linalg.inverse(L).transpose(2, 0, 1), np.linalg.inv(G.transpose(2, 0, 1)),
                                rtol=1e-10, atol=1e-12)
 

@@ -301,13 +301,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
     fell_back = np.zeros(B, dtype=bool)
     rest = np.flatnonzero(~inside & ~bad)
     if rest.size:
-        h, b_r = healthy[rest], b[rest]
-        s_J, s_u, nJ, nb = _scalings(J[rest], h, b_r, lb[rest], ub[rest])
-        Jn = (batch_closed_form.soa(J[rest], h) if cf.soa is None else take(cf.soa, rest)) / s_J
-        mem = Members.of(Jn, b_r.T / (s_J * s_u), lb[rest].T / s_u, ub[rest].T / s_u, h.T, nJ / s_J,
-                         nb / (s_J * s_u))
-        found = _active_set(mem, u[rest].T / s_u, steps)
-        u[rest], act[rest], iterations[rest] = (found.u * s_u).T, found.active.T, found.steps
+        found = _limited(J, b, u, lb, ub, mask, rest, cf.soa, steps)
+        u[rest], act[rest], iterations[rest] = found.u, found.active, found.steps
         certified[rest] = found.outcome == batch_activeset.CERTIFIED
         jump[rest] = np.einsum("cmn,cn->cm", J[rest], u[rest]) - b[rest]  # u is 0 on the locked joints
     if fallback and rest.size:
@@ -334,6 +329,40 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
 def _jump_norms(jump: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore"):  # squares beyond the range: computed again by row_norms
         return row_norms(jump)
+
+
+def _limited(J, b, u, lb, ub, mask, rest, soa, steps) -> batch_activeset.Outcome:
+    """The members ``rest`` through the active-set method, normalised; ``u`` and ``active`` of the outcome (C, n)
+    in the units given.
+
+    When every one of them has the same number ``h < n`` of healthy joints (a stack of single faults), only
+    their healthy columns go in: each step's arrays are ``h / n`` of the size, and a face's Gram matrix is
+    bordered by the held joints alone.
+    """
+    h = mask.shape[1] - np.count_nonzero(mask[rest], axis=1)
+    cols = np.argsort(mask[rest], axis=1, kind="stable")[:, :h[0]] if (h == h[0]).all() and h[0] < mask.shape[1] \
+        else None
+
+    def inward(x):  # (C, n) -> (C, h) on the healthy columns
+        return x if cols is None else np.take_along_axis(x, cols, axis=1)
+
+    J_r = J[rest] if cols is None else np.take_along_axis(J[rest], cols[:, None, :], axis=2)
+    healthy = ~inward(mask[rest])
+    lb_r, ub_r, b_r = inward(lb[rest]), inward(ub[rest]), b[rest]
+    s_J, s_u, nJ, nb = _scalings(J_r, healthy, b_r, lb_r, ub_r)
+    if soa is not None and cols is None:
+        Jn = take(soa, rest) / s_J
+    else:
+        Jn = batch_closed_form.soa(J_r, healthy) / s_J
+    mem = Members.of(Jn, b_r.T / (s_J * s_u), lb_r.T / s_u, ub_r.T / s_u, healthy.T, nJ / s_J, nb / (s_J * s_u))
+    found = _active_set(mem, inward(u[rest]).T / s_u, steps)
+    x, act = (found.u * s_u).T, found.active.T
+    if cols is not None:
+        x, act = np.zeros(mask[rest].shape), np.zeros(mask[rest].shape, dtype=np.int8)
+        np.put_along_axis(x, cols, (found.u * s_u).T, axis=1)
+        np.put_along_axis(act, cols, found.active.T, axis=1)
+    found.u, found.active = x, act
+    return found
 
 
 def _active_set(mem: Members, u_cf: np.ndarray, steps: int) -> batch_activeset.Outcome:
