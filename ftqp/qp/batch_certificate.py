@@ -123,21 +123,25 @@ class FaceStack:
     def _skinny(self, cols, k, free, scale, done) -> None:
         """Left inverses ``G^{-1} J_F^T``, ``G = J_F^T J_F`` (k x k, k < m), for faces of any ``k`` at once.
 
-        ``Jz^T Jz`` (n x n) is ``G`` on the free joints and 0 elsewhere; with 1 on the diagonal of the others it is
-        ``G`` bordered by the identity, whose Cholesky factor and inverse are ``G``'s bordered by the identity
-        (exact zeros off the block), and ``Jz`` times that inverse is ``pinv^T = J_F G^{-1}`` with zero columns
-        elsewhere: no gathering of the free columns, no group per ``k``.
+        Each member's free columns are gathered into the first of ``p = max(k) < m`` slots, the other slots
+        holding zero columns (joints that are not free); their Gram matrix with 1 on the diagonal of the empty
+        slots is ``G`` bordered by the identity, whose Cholesky factor and inverse are ``G``'s bordered by the
+        identity (exact zeros off the block), so ``J_F G^{-1} = pinv^T``, scattered back to the joints. No group
+        per ``k``, and O(m^3) per member whatever ``n``.
         """
-        Jz = take(self.Jz, cols)
-        G = gram(Jz, rows=False)
+        p = int(k.max())
+        slots = np.argsort(~free, axis=0, kind="stable")[:p]  # free joints first
+        Jc = np.take_along_axis(take(self.Jz, cols), slots[None], axis=1)  # (m, p, members)
+        G = gram(Jc, rows=False)
         tr = np.einsum("iic->c", G)
-        n = G.shape[0]
-        G[np.arange(n), np.arange(n)] += ~free
-        ok, Ginv = self._gram_route(cols, G, k, scale, done, tr, G.shape[0] - k)
+        G[np.arange(p), np.arange(p)] += np.arange(p)[:, None] >= k
+        ok, Ginv = self._gram_route(cols, G, k, scale, done, tr, p - k)
         if Ginv is None:
             return
         good = cols[ok]
-        self.pinv_t[:, :, good] = np.einsum("mkc,kjc->mjc", take(Jz, ok), Ginv)
+        full = np.zeros((Jc.shape[0], self.Jz.shape[1], good.size))
+        np.put_along_axis(full, take(slots, ok)[None], np.einsum("mkc,kjc->mjc", take(Jc, ok), Ginv), axis=1)
+        self.pinv_t[:, :, good] = full
         self.rank[good] = k[ok]
 
     def _svd(self, rest: np.ndarray, m: int, k: np.ndarray, scale: np.ndarray, free: np.ndarray) -> None:
