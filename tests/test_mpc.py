@@ -173,29 +173,86 @@ def test_the_staged_and_dense_layouts_reach_the_same_optimum_on_different_solver
     assert step0 <= 1.0 + step.arm.qdd_max[0] * step.dt + 1e-9
 
 
-def test_the_staged_layout_states_follow_its_dynamics():
+@pytest.mark.parametrize("tracked", [None, (0, 2), ()])
+def test_the_staged_layout_states_follow_its_dynamics(tracked):
     from ftqp.controllers.mpc_layouts import StagedLayout
 
     step = _limited_step()
     ctrl = MPCController(horizon=6, plugin="hpipm")
     ctrl._lag = np.zeros(3)
     hz = ctrl._horizon(step, list(step.fault.healthy), None)
-    layout = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake.shape[0])
+    layout = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake.shape[0], tracked)
+    t = list(range(hz.nh)) if tracked is None else list(tracked)
     v = np.random.default_rng(3).standard_normal((hz.N, hz.nh))
     data = layout.data(hz, v)
     np.testing.assert_allclose(layout.velocities(data.x0), v, atol=0)
     A = data.A_sparse.toarray()
-    dynamics = A[: hz.N * 2 * hz.nh] @ data.x0
-    np.testing.assert_allclose(dynamics, 0.0, atol=1e-12)
-    # The terminal rows are q_N - q + s_i v_{N-1}, one group per chord.
-    term = (A[hz.N * 2 * hz.nh:] @ data.x0).reshape(hz.brake.shape)
-    np.testing.assert_allclose(term, hz.dt * v.sum(axis=0) + hz.brake * v[-1], atol=1e-12)
+    gaps = hz.N * (len(t) + hz.nh)
+    assert A.shape == (gaps + hz.brake.shape[0] * len(t), hz.N * (len(t) + 2 * hz.nh))
+    # The dynamics rows meet their bounds (lba = uba: the known start enters stage 0's rows).
+    np.testing.assert_allclose(A[:gaps] @ data.x0, data.lba[:gaps], atol=1e-12)
+    np.testing.assert_array_equal(data.lba[:gaps], data.uba[:gaps])
+    # The position states are the tracked joints' q_k - q: stage k's positions are dt times the sum of v.
+    np.testing.assert_allclose(data.x0[layout._p], hz.dt * np.cumsum(v, axis=0)[:, t], atol=1e-15)
+    # The terminal rows are q_N - q + s_i v_{N-1} of the tracked joints, one group per chord.
+    term = (A[gaps:] @ data.x0).reshape(hz.brake.shape[0], len(t))
+    np.testing.assert_allclose(term, hz.dt * v.sum(axis=0)[t] + hz.brake[:, t] * v[-1, t], atol=1e-12)
     # CasADi's matrices hold the same numbers as the dense ones.
     np.testing.assert_array_equal(np.asarray(data.A.full()), A)
     H = np.asarray(data.H.full())
     w = layout._w
     np.testing.assert_array_equal(H[np.ix_(w[2], w[2])], hz.blocks[2])
     assert np.count_nonzero(H) == np.count_nonzero(hz.blocks)
+    assert layout.options["nx"] == [0] + [len(t) + hz.nh] * hz.N
+
+
+def test_only_the_joints_a_plan_can_bring_to_a_position_row_are_tracked():
+    step = _limited_step()
+    healthy = list(step.fault.healthy)
+    arm, dt = step.arm, step.dt
+    for N in (5, 60):
+        ctrl = MPCController(horizon=N, plugin="hpipm")
+        ctrl._lag = np.zeros(3)
+        hz = ctrl._horizon(step, healthy, None)
+        # Joint 1, 0.12 rad from its limit at 1 rad/s: out of reach in 5 ms (and its braking), in reach in 60 ms.
+        assert hz.tracked[0] == (N == 60)
+        # Brute force: the farthest any joint can go, accelerating at qdd_max from step 0's fastest bound and
+        # then braking to a stop, against its distance from its nearer limit.
+        lb, ub = step.limits.bounds(step.qd_nom, healthy)
+        for j, joint in enumerate(healthy):
+            a, vmax = arm.qdd_max[joint], arm.qd_max[joint]
+            speed = max(abs(step.qd_nom[joint] + lb[j]), abs(step.qd_nom[joint] + ub[j]))
+            travel = 0.0
+            for _ in range(N):
+                travel += dt * speed
+                speed = min(speed + a * dt, vmax)
+            speed = max(speed - a * dt, 0.0)  # the plan's last speed is the one before this step's increase
+            travel += speed * speed / (2 * a) + speed * dt / 2 + a * dt * dt / 8
+            room = min(arm.q_max[joint] - step.q[joint], step.q[joint] - arm.q_min[joint])
+            assert hz.tracked[j] == (travel >= room * (1 - 1e-9)), (N, joint, travel, room)
+
+
+def test_leaving_untracked_positions_out_changes_no_plan():
+    from ftqp.controllers.mpc_layouts import StagedLayout
+
+    step = _limited_step()
+    ctrl = MPCController(horizon=60, plugin="hpipm")
+    ctrl.command(step)
+    ctrl._lag = np.zeros(3)
+    hz = ctrl._horizon(step, list(step.fault.healthy), None)
+    assert 0 < len(hz.tracked_joints) < hz.nh
+    full = MPCController(horizon=60, plugin="hpipm")
+    full._layouts[(hz.N, hz.nh, hz.dt, hz.tracked_joints)] = StagedLayout(hz.N, hz.nh, hz.dt, hz.brake.shape[0])
+    full.command(step)
+    assert full._layouts[(hz.N, hz.nh, hz.dt, hz.tracked_joints)].tracked == tuple(range(hz.nh))
+    # The same optimum as with every position state and as the dense layout on an active-set solver (the plan's
+    # self-motion is set by the 1e-9 regularisation only, so the costs are compared, to the interior point's 1e-7).
+    dense = MPCController(horizon=60, plugin="qpoases")
+    dense.command(step)
+    ref = _objective(dense, step, dense._plan)
+    for plan in (ctrl._plan, full._plan):
+        assert abs(_objective(ctrl, step, plan) - ref) <= 1e-7 * ref
+    _within_limits(step, ctrl._plan)
 
 
 def test_hpipm_on_panda_limits_keeps_every_limit_and_beats_the_greedy_qp():

@@ -56,6 +56,9 @@ class Horizon:
         The velocity commanded over the previous step (rad/s).
     dt : float
         Control period (s).
+    tracked : numpy.ndarray of bool, shape (n_H,), or None
+        Joints whose position rows (M4, M5) some plan within the velocity and acceleration bounds can reach;
+        the others' are inactive for every plan, and the staged layout leaves their positions out (None: all).
     """
 
     blocks: np.ndarray
@@ -70,6 +73,7 @@ class Horizon:
     has_stop: np.ndarray
     v_prev: np.ndarray
     dt: float
+    tracked: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -78,6 +82,11 @@ class Horizon:
     @property
     def nh(self) -> int:
         return self.grads.shape[1]
+
+    @property
+    def tracked_joints(self) -> tuple[int, ...]:
+        """Indices (into the healthy joints) of :attr:`tracked`."""
+        return tuple(range(self.nh)) if self.tracked is None else tuple(np.flatnonzero(self.tracked).tolist())
 
 
 @dataclass
@@ -130,7 +139,8 @@ class _Layout:
         cols = np.repeat(np.arange(csc.shape[1]), np.diff(csc.indptr))
         self.sp_a = ca.Sparsity.triplet(A.shape[0], A.shape[1], rows.tolist(), cols.tolist())
         position = {(int(r), int(c)): k for k, (r, c) in enumerate(zip(rows, cols, strict=True))}
-        self._brake = np.array([position[int(r), int(c)] for r, c in zip(brake_rows, brake_cols, strict=True)])
+        self._brake = np.array([position[int(r), int(c)] for r, c in zip(brake_rows, brake_cols, strict=True)],
+                               dtype=int)
         self.sp_h = sp_h
 
     @property
@@ -195,82 +205,96 @@ class DenseLayout(_Layout):
 
 
 class StagedLayout(_Layout):
-    """Variables ``[x_0 u_0 .. x_{N-1} u_{N-1} x_N]`` with ``x_k = (p_k, w_k)``, ``u_k = v_k - v_{k-1}``.
+    """Variables ``[u_0 x_1 u_1 .. x_{N-1} u_{N-1} x_N]``, ``x_k = (p_k, w_k)``, ``u_k = v_k - v_{k-1}``.
 
-    Dynamics: ``p_{k+1} = p_k + dt (w_k + u_k)``, ``w_{k+1} = w_k + u_k``. Boxes: ``x_0 = (0, v_prev)``;
-    ``u_0`` within step 0's bounds minus ``v_prev`` (Eq. M3); ``|u_k| <= qdd_max dt`` and
-    ``|w_{k+1}| <= qd_max`` for ``k >= 1``; ``p_k`` in range for ``k >= 2`` (Eq. M4). One general row
-    group per braking chord, at stage N: ``p_N + s_i w_N`` in range (Eq. M5). The cost of ``v_k`` sits on ``w_{k+1}``.
+    ``w_k = v_{k-1}`` is the velocity commanded over the previous period and ``p_k = (q_k - q)_T`` the position
+    change of the *tracked* joints ``T`` only, those whose range the plan can reach (``Horizon.tracked``): the
+    others' position rows can bind no plan and their positions are left out of the states. The known start
+    ``x_0 = (0, v_prev)`` is eliminated (stage 0 has no state): ``p_1 = dt (v_prev + u_0)_T``,
+    ``w_1 = v_prev + u_0``, then ``p_{k+1} = p_k + dt (w_k + u_k)_T``, ``w_{k+1} = w_k + u_k``. Boxes: ``u_0``
+    within step 0's bounds minus ``v_prev`` (Eq. M3); ``|u_k| <= qdd_max dt`` and ``|w_{k+1}| <= qd_max`` for
+    ``k >= 1``; ``p_k`` in range for ``k >= 2`` (Eq. M4). One general row group per braking chord, at stage N:
+    ``p_N + s_i w_N`` in range, tracked joints (Eq. M5). The cost of ``v_k`` sits on ``w_{k+1}``.
     """
 
     name = "staged"
 
-    def __init__(self, N: int, nh: int, dt: float, chords: int):
-        ns, stride = 2 * nh, 3 * nh
-        n = (N + 1) * ns + N * nh
-        A = np.zeros((N * ns + chords * nh, n))
-        eye = np.eye(nh)
+    def __init__(self, N: int, nh: int, dt: float, chords: int, tracked: tuple[int, ...] | None = None):
+        tracked = tuple(range(nh)) if tracked is None else tuple(int(j) for j in tracked)
+        nt = len(tracked)
+        ns = nt + nh
+        n = N * (ns + nh)
+        A = np.zeros((N * ns + chords * nt, n))
+        eye, sel = np.eye(nh), np.eye(nh)[list(tracked)]  # sel @ v = v_T
         for k in range(N):
-            r, x, u, x1 = k * ns, k * stride, k * stride + ns, (k + 1) * stride
-            A[r:r + nh, x:x + nh] = eye  # p_k
-            A[r:r + nh, x + nh:x + ns] = dt * eye  # dt w_k
-            A[r:r + nh, u:u + nh] = dt * eye  # dt u_k
-            A[r:r + nh, x1:x1 + nh] = -eye  # -p_{k+1}
-            A[r + nh:r + ns, x + nh:x + ns] = eye  # w_k
-            A[r + nh:r + ns, u:u + nh] = eye  # u_k
-            A[r + nh:r + ns, x1 + nh:x1 + ns] = -eye  # -w_{k+1}
-        xN = N * stride
+            r, u = k * ns, self._stage(k, nt, nh) + (ns if k else 0)
+            x1 = self._stage(k + 1, nt, nh)
+            if k:
+                x = self._stage(k, nt, nh)
+                A[r:r + nt, x:x + nt] = np.eye(nt)  # p_k
+                A[r:r + nt, x + nt:x + ns] = dt * sel  # dt w_k
+                A[r + nt:r + ns, x + nt:x + ns] = eye  # w_k
+            A[r:r + nt, u:u + nh] = dt * sel  # dt u_k
+            A[r:r + nt, x1:x1 + nt] = -np.eye(nt)  # -p_{k+1}
+            A[r + nt:r + ns, u:u + nh] = eye  # u_k
+            A[r + nt:r + ns, x1 + nt:x1 + ns] = -eye  # -w_{k+1}
+        xN = self._stage(N, nt, nh)
         for i in range(chords):  # Eq. M5: p_N + s_i w_N, one row group per chord i
-            r = N * ns + i * nh
-            A[r:r + nh, xN:xN + nh] = eye
-            A[r:r + nh, xN + nh:xN + ns] = eye  # placeholder for s_i
-        # Hessian pattern: a dense block on each w_k, k = 1..N, in CasADi's column-major order (a symmetric
-        # block's values are then its row-major ravel).
+            r = N * ns + i * nt
+            A[r:r + nt, xN:xN + nt] = np.eye(nt)
+            A[r:r + nt, xN + nt:xN + ns] = sel  # placeholder for s_i
         import casadi as ca
 
+        # Hessian pattern: a dense block on each w_k, k = 1..N, in CasADi's column-major order (a symmetric
+        # block's values are then its row-major ravel).
         cols, rows = np.divmod(np.arange(nh * nh), nh)
-        starts = np.arange(1, N + 1) * stride + nh
-        h_rows = (starts[:, None] + rows[None, :]).ravel()
-        h_cols = (starts[:, None] + cols[None, :]).ravel()
-        j = np.arange(chords * nh)
+        w0 = np.array([self._stage(k, nt, nh) + nt for k in range(1, N + 1)])
+        h_rows = (w0[:, None] + rows[None, :]).ravel()
+        h_cols = (w0[:, None] + cols[None, :]).ravel()
+        j = np.arange(chords * nt)
+        t = np.array(tracked, dtype=int)
         super().__init__(N, nh, A, ca.Sparsity.triplet(n, n, h_rows.tolist(), h_cols.tolist()), N * ns + j,
-                         xN + nh + j % nh)
-        self.options = {"N": N, "nx": [ns] * (N + 1), "nu": [nh] * N + [0], "ng": [0] * N + [chords * nh]}
-        self._w = (np.arange(1, N + 1) * stride + nh)[:, None] + np.arange(nh)[None, :]  # index of w_k, k = 1..N
+                         xN + nt + t[j % nt] if nt else j)
+        self.tracked = tracked
+        self.options = {"N": N, "nx": [0] + [ns] * N, "nu": [nh] * N + [0], "ng": [0] * N + [chords * nt]}
+        self._w = w0[:, None] + np.arange(nh)[None, :]  # index of w_k, k = 1..N
+        self._p = w0[:, None] - nt + np.arange(nt)[None, :]  # index of p_k, k = 1..N
+        self._u = np.array([0] + [self._stage(k, nt, nh) + ns for k in range(1, N)])[:, None] + np.arange(nh)
+        self._gap = N * ns
+
+    @staticmethod
+    def _stage(k: int, nt: int, nh: int) -> int:
+        """Index of stage k's first variable (stage 0 holds only ``u_0``)."""
+        return 0 if k == 0 else nh + (k - 1) * (2 * nh + nt)
+
+    def matrices(self, brake: np.ndarray):
+        return super().matrices(brake[:, list(self.tracked)])
 
     def data(self, hz: Horizon, guess: np.ndarray) -> ConicData:
-        N, nh, ns, stride = self.N, self.nh, 2 * self.nh, 3 * self.nh
+        nh, t = self.nh, list(self.tracked)
+        nt = len(t)
         lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
         g = np.zeros(self.nx)
         g[self._w] = hz.grads
-        box = lambda k: slice(k * stride, k * stride + nh)  # noqa: E731  p_k
-        vel = lambda k: slice(k * stride + nh, k * stride + ns)  # noqa: E731  w_k
-        ctl = lambda k: slice(k * stride + ns, (k + 1) * stride)  # noqa: E731  u_k
-        lbx[box(0)], ubx[box(0)] = 0.0, 0.0
-        lbx[vel(0)], ubx[vel(0)] = hz.v_prev, hz.v_prev
-        lbx[ctl(0)], ubx[ctl(0)] = hz.lbv[0] - hz.v_prev, hz.ubv[0] - hz.v_prev
-        for k in range(1, N + 1):
-            lbx[vel(k)], ubx[vel(k)] = hz.lbv[k - 1], hz.ubv[k - 1]
-            if k < N:
-                lbx[ctl(k)], ubx[ctl(k)] = -hz.reach, hz.reach
-            if k >= 2:
-                lbx[box(k)], ubx[box(k)] = hz.lo, hz.hi
-        lba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.lo + hz.margin, -np.inf).ravel()])
-        uba = np.concatenate([np.zeros(N * ns), np.where(hz.has_stop, hz.hi - hz.margin, np.inf).ravel()])
+        lbx[self._u[0]], ubx[self._u[0]] = hz.lbv[0] - hz.v_prev, hz.ubv[0] - hz.v_prev
+        lbx[self._u[1:]], ubx[self._u[1:]] = -hz.reach, hz.reach
+        lbx[self._w], ubx[self._w] = hz.lbv, hz.ubv
+        lbx[self._p[1:]], ubx[self._p[1:]] = hz.lo[t], hz.hi[t]
+        gap = np.zeros(self._gap)
+        gap[:nt] = -hz.dt * hz.v_prev[t]  # stage 0: dt u_0 - p_1 = -dt v_prev, u_0 - w_1 = -v_prev
+        gap[nt:nt + nh] = -hz.v_prev
+        stop = hz.has_stop[t]
+        lba = np.concatenate([gap, np.where(stop, hz.lo[t] + hz.margin[:, t], -np.inf).ravel()])
+        uba = np.concatenate([gap, np.where(stop, hz.hi[t] - hz.margin[:, t], np.inf).ravel()])
         return ConicData(self._hessian(hz.blocks.ravel()), g, *self.matrices(hz.brake), _finite(lba),
                          _finite(uba), _finite(lbx), _finite(ubx), self._states(hz, guess))
 
     def _states(self, hz: Horizon, v: np.ndarray) -> np.ndarray:
         """The variables of the plan ``v`` (N, n_H): positions, previous velocities and increments."""
-        stride, nh = 3 * self.nh, self.nh
         x = np.zeros(self.nx)
-        w = np.vstack([hz.v_prev, v])  # w_k = v_{k-1}
-        p = hz.dt * np.vstack([np.zeros(nh), np.cumsum(v, axis=0)])
-        for k in range(self.N + 1):
-            x[k * stride:k * stride + nh] = p[k]
-            x[k * stride + nh:k * stride + 2 * nh] = w[k]
-            if k < self.N:
-                x[k * stride + 2 * nh:(k + 1) * stride] = w[k + 1] - w[k]
+        x[self._w] = v  # w_k = v_{k-1}, k = 1..N
+        x[self._p] = hz.dt * np.cumsum(v, axis=0)[:, list(self.tracked)]
+        x[self._u] = np.diff(np.vstack([hz.v_prev, v]), axis=0)
         return x
 
     def velocities(self, x: np.ndarray) -> np.ndarray:
