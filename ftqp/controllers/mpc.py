@@ -250,17 +250,23 @@ class MPCController(Controller):
         rows = step.J.shape[0]
         return np.concatenate([J_H[None], J[:, :rows][:, :, idx]])
 
+    def _targets(self, step: StepState) -> np.ndarray:
+        """The target end-effector velocity, held over the horizon (Eq. M2): ``J qd_nom + K e``, shape (m,).
+
+        A subclass may return one target per stage, shape (N, m) (a preview of the reference)."""
+        return step.J @ step.qd_nom + self.weights.feedback * self._lag
+
     def _horizon(self, step: StepState, idx: list[int], guess: np.ndarray | None) -> Horizon:
         """The plan's data at this step (Eq. M2-M5)."""
         N, dt, w = self.horizon, step.dt, self.weights
         nh = len(idx)
         qd_nom_H = step.qd_nom[idx]
-        target = step.J @ step.qd_nom + w.feedback * self._lag  # Eq. M2
+        target = np.broadcast_to(self._targets(step), (N, step.J.shape[0]))
         Js = self._jacobians(step, idx, guess)
         # Eq. M2: stage k costs w_v |J_k v_k - target|^2 + w_r |v_k - qd_nom_H|^2, times 2 for 1/2 v'Hv + g'v.
         JtJ = np.einsum("kmi,kmj->kij", Js, Js)
         blocks = 2.0 * (w.velocity * 0.5 * (JtJ + JtJ.transpose(0, 2, 1)) + w.regularisation * np.eye(nh))
-        grads = -2.0 * (w.velocity * np.einsum("kmi,m->ki", Js, target) + w.regularisation * qd_nom_H)
+        grads = -2.0 * (w.velocity * np.einsum("kmi,km->ki", Js, target) + w.regularisation * qd_nom_H)
         arm = step.arm
         inf = np.full(nh, np.inf)
 
