@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 
 KINDS = ("velocity", "acceleration", "position")
-LIMIT_AWARE = ("qp", "mpc")
+LIMIT_AWARE = ("qp", "mpc", "preview")
+TIE = 0.005
+"""Relative difference in integrated velocity error within which two runs are reported as a tie."""
 TARGET_N10_MS = 1.0
 TARGET_N150_MS = 5.0
 
@@ -33,19 +35,39 @@ def limit_bound(data: dict) -> list[str]:
     return [c["name"] for c in data["cases"] if by.get((c["name"], "compensate"), {}).get("limit_violations", 0) > 0]
 
 
+def greedy_bound(data: dict) -> list[str]:
+    """Scenarios where the greedy qp is limit-bound: a position or braking bound holds one of its healthy joints
+    on some step after the fault (``bound_steps``, :class:`benchmarks.controller_oracle.BoundQP`)."""
+    by = _by(data)
+    return [c["name"] for c in data["cases"] if by.get((c["name"], "qp"), {}).get("bound_steps", 0) > 0]
+
+
+def _compare(by: dict, scenarios: list[str], lab: str) -> dict:
+    """mpc run ``lab`` against the greedy qp on ``scenarios``: lower, tied (within :data:`TIE`), later recoveries."""
+    pairs = [(by[s, "qp"], by[s, lab]) for s in scenarios if (s, lab) in by and "error" not in by[s, lab]]
+    rel = [m["integrated_velocity_error_m"] / q["integrated_velocity_error_m"] - 1 if q["integrated_velocity_error_m"]
+           else 0.0 for q, m in pairs]
+    lower = sum(m["integrated_velocity_error_m"] < q["integrated_velocity_error_m"] for q, m in pairs)
+    later = [(q["scenario"], None if m["recovery_s"] is None else m["recovery_s"] - (q["recovery_s"] or 0.0))
+             for q, m in pairs if not _no_later(m["recovery_s"], q["recovery_s"])]
+    return {"n": len(pairs), "lower": lower, "tied": sum(abs(r) <= TIE for r in rel),
+            "clearly_lower": sum(r < -TIE for r in rel), "later": [s for s, _ in later], "later_by": later}
+
+
 def targets(data: dict) -> dict:
-    """The issue's targets, measured."""
+    """The issue's targets, measured: on the scenarios where the greedy qp is limit-bound (``mpc``) and, as
+    before, where the paper's compensation breaks a limit (``mpc_all``)."""
     by = _by(data)
     names = [c["name"] for c in data["cases"]]
     aware = [lab for lab in data["controllers"] if lab.split()[0] in LIMIT_AWARE]
     bad = [(s, c) for (s, c), r in by.items() if c in aware and (r.get("error") or r["limit_violations"])]
-    bound = limit_bound(data)
-    out = {"violations": bad, "limit_bound": bound, "mpc": {}}
+    bound, greedy = limit_bound(data), greedy_bound(data)
+    out = {"violations": bad, "limit_bound": bound, "greedy_bound": greedy, "mpc": {}, "mpc_all": {}}
     for lab in [c for c in data["controllers"] if c.startswith("mpc") and any(f"N={n}" in c for n in (50, 150))]:
-        pairs = [(by[s, "qp"], by[s, lab]) for s in bound if (s, lab) in by and "error" not in by[s, lab]]
-        lower = sum(m["integrated_velocity_error_m"] < q["integrated_velocity_error_m"] for q, m in pairs)
-        later = [q["scenario"] for q, m in pairs if not _no_later(m["recovery_s"], q["recovery_s"])]
-        out["mpc"][lab] = {"n": len(pairs), "lower": lower, "later": later}
+        out["mpc"][lab] = _compare(by, greedy, lab)
+        out["mpc_all"][lab] = _compare(by, bound, lab)
+    if "preview" in data["controllers"]:
+        out["preview"] = _compare(by, names, "preview")
     out["names"] = names
     return out
 
@@ -88,7 +110,9 @@ def _scenario_rows(data: dict, cols: list[str]) -> list[list]:
     bound = set(limit_bound(data))
     rows = []
     for c in data["cases"]:
-        row = [c["name"], "yes" if c["name"] in bound else "no"]
+        q = by.get((c["name"], "qp"), {})
+        held = f"{q['bound_steps']} ({', '.join(map(str, q['bound_joints']))})" if q.get("bound_steps") else "0"
+        row = [c["name"], "yes" if c["name"] in bound else "no", held if "bound_steps" in q else "-"]
         for lab in cols:
             r = by.get((c["name"], lab))
             if r is None or "error" in r:
@@ -100,14 +124,14 @@ def _scenario_rows(data: dict, cols: list[str]) -> list[list]:
 
 
 def plot(data: dict, out: Path) -> list[str]:
-    """Integrated velocity error of qp against mpc per scenario (limit-bound ones filled)."""
+    """Integrated velocity error of qp against mpc per scenario (filled: the greedy qp is limit-bound)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     by = _by(data)
-    bound = set(limit_bound(data))
+    bound = set(greedy_bound(data))
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
     for lab, marker in (("mpc hpipm N=10", "v"), ("mpc hpipm N=50", "o"), ("mpc hpipm N=150", "s")):
         for filled in (True, False):
@@ -118,7 +142,7 @@ def plot(data: dict, out: Path) -> list[str]:
                 x, y = np.array(pts).T * 1e3
                 ax.scatter(x, y, marker=marker, facecolors=None if filled else "none",
                            edgecolors=f"C{'vos'.index(marker)}", color=f"C{'vos'.index(marker)}",
-                           label=f"{lab}, {'limit-bound' if filled else 'not limit-bound'}")
+                           label=f"{lab}, {'greedy qp limit-bound' if filled else 'not limit-bound'}")
     lim = ax.get_xlim()[1], ax.get_ylim()[1]
     top = max(lim)
     ax.plot([0, top], [0, top], "k--", lw=0.8, label="equal")
@@ -146,22 +170,25 @@ def write_report(data: dict, out: Path) -> None:
              f"{data['peak_speed']:g} m/s peak, the first fault at its middle with a joint "
              f"{data['margin']:g} rad (0.5x to 2x) from a position limit moving towards it "
              "(benchmarks/controller_scenarios.py). Recovered: the end-effector velocity error stays below "
-             f"{data['recovery_tol'] * 1e3:g} mm/s for good. A scenario is *limit-bound* where the paper's "
-             "compensation breaks a limit.", "", "## Arms and limits", ""]
+             f"{data['recovery_tol'] * 1e3:g} mm/s for good. The issue's target is about the scenarios where the "
+             "*greedy qp is limit-bound*: its own position or braking bounds shape its answer (a bound of that "
+             "kind holds one of its healthy joints on some step after the fault); the previous report counted "
+             "the scenarios where the paper's compensation breaks a limit, which are all of them, and both are "
+             "reported.", "", "## Arms and limits", ""]
     lines += [f"- **{a}**: {note}" for a, note in data["arms"].items()]
     lines += ["", "## Targets", ""]
     missed = ", ".join(f"{c} on {s}" for s, c in t["violations"])
     lines.append(f"- mpc and greedy qp without limit violation (or error) on every scenario: "
                  f"{'met' if not missed else 'missed: ' + missed}.")
-    lines.append(f"- Limit-bound scenarios: {len(t['limit_bound'])} of {n_cases}.")
-    for lab, v in t["mpc"].items():
-        share = v["lower"] / v["n"] if v["n"] else float("nan")
-        lines.append(f"- {lab}: integrated velocity error below the greedy qp's on {v['lower']} of {v['n']} "
-                     f"limit-bound scenarios ({share:.0%}; target >= 80 %: {'met' if share >= 0.8 else 'missed'}); "
-                     f"recovers no later on every one: "
-                     f"{'yes' if not v['later'] else 'no, later on ' + ', '.join(v['later'])}.")
+    lines.append(f"- Scenarios where the greedy qp is limit-bound (a position or braking bound holds one of its "
+                 f"healthy joints on some step after the fault): {len(t['greedy_bound'])} of {n_cases} "
+                 f"({', '.join(t['greedy_bound']) or 'none'}). The paper's compensation breaks a limit on "
+                 f"{len(t['limit_bound'])} of {n_cases}.")
+    for key, where in (("mpc", "greedy-limit-bound"), ("mpc_all", "compensation-breaking")):
+        for lab, v in t[key].items():
+            lines.append(_target_line(lab, v, where))
     lines += _speed_lines(data)
-    lines += ["", "## Reading", "", *_reading(data)]
+    lines += ["", "## Reading", "", *_headroom(t), *_reading(data)]
     lines += ["", "## Per controller", "",
               "Violations: samples over a limit / worst excess (rad/s, rad/s^2, rad). Integrated error: "
               "median over scenarios of the integral of the end-effector velocity error from the first fault (mm). "
@@ -172,9 +199,12 @@ def write_report(data: dict, out: Path) -> None:
                      "step time median / p95 / max (ms)", "solve processor time, median (ms)", "failures"],
                     _summary_rows(data))
     cols = [c for c in ("compensate", "qp", "mpc hpipm N=10", "mpc hpipm N=50", "mpc hpipm N=150",
-                        "mpc hpipm N=50 plan") if c in data["controllers"]]
-    lines += ["", "## Per scenario", "", "Integrated velocity error (mm) / time to recover (ms).", ""]
-    lines += _table(["scenario", "limit-bound", *cols], _scenario_rows(data, cols))
+                        "mpc hpipm N=50 norm", "mpc hpipm N=150 norm", "preview", "mpc hpipm N=50 plan")
+            if c in data["controllers"]]
+    lines += ["", "## Per scenario", "", "Integrated velocity error (mm) / time to recover (ms). Greedy bound: the "
+              "greedy qp's steps held by a position or braking bound (its joints, 1-based); compensation breaks: "
+              "the paper's compensation breaks a limit.", ""]
+    lines += _table(["scenario", "compensation breaks", "greedy bound", *cols], _scenario_rows(data, cols))
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "Rerun: `python -m benchmarks.controllers` (`--quick`: 4 scenarios; `--all-plugins`: also OSQP "
               "on the staged layout at N = 50 and 150 on every fourth scenario, slow; `--report-only`: this "
@@ -182,8 +212,18 @@ def write_report(data: dict, out: Path) -> None:
     (out / "REPORT.md").write_text("\n".join(lines))
 
 
+def _target_line(lab: str, v: dict, where: str) -> str:
+    share = v["lower"] / v["n"] if v["n"] else float("nan")
+    later = ", ".join(f"{sc} ({'never recovers' if d is None else f'+{d * 1e3:.0f} ms'})" for sc, d in v["later_by"])
+    verdict = "met" if v["n"] and share >= 0.8 else "missed"
+    return (f"- {lab}: integrated velocity error below the greedy qp's on {v['lower']} of {v['n']} {where} "
+            f"scenarios ({share:.0%}; target >= 80 %: {verdict}; lower by more than {TIE:.1%}: "
+            f"{v['clearly_lower']}, within {TIE:.1%}: {v['tied']}); recovers no later on every one: "
+            f"{'yes' if not v['later'] else 'no, later on ' + later}.")
+
+
 def _reading(data: dict) -> list[str]:
-    """How far the mpc runs are from the greedy qp's, relative, on the limit-bound scenarios."""
+    """How far the mpc runs are from the greedy qp's, relative, on the compensation-breaking scenarios."""
     by = _by(data)
     bound = limit_bound(data)
     out = []
@@ -193,8 +233,18 @@ def _reading(data: dict) -> list[str]:
              and by[s, "qp"]["integrated_velocity_error_m"] > 0]
         if d:
             out.append(f"- {lab}: integrated velocity error relative to the greedy qp's, median {np.median(d):+.2%}, "
-                       f"from {min(d):+.1%} to {max(d):+.1%} over {len(d)} limit-bound scenarios.")
+                       f"from {min(d):+.1%} to {max(d):+.1%} over {len(d)} scenarios.")
     return out
+
+
+def _headroom(t: dict) -> list[str]:
+    """What a perfect preview of the reference gains over the greedy qp (the most any plan could)."""
+    v = t.get("preview")
+    if not v:
+        return []
+    return [f"- preview (mpc over the rest of the run with the healthy run's future velocity as its target, "
+            f"benchmarks/controller_oracle.py): integrated velocity error below the greedy qp's by more than "
+            f"{TIE:.1%} on {v['clearly_lower']} of {v['n']} scenarios, within {TIE:.1%} on {v['tied']}."]
 
 
 def _speed_lines(data: dict) -> list[str]:
@@ -212,4 +262,4 @@ def _speed_lines(data: dict) -> list[str]:
     return out
 
 
-__all__ = ["limit_bound", "plot", "targets", "write_report"]
+__all__ = ["greedy_bound", "limit_bound", "plot", "targets", "write_report"]

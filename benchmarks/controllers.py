@@ -33,11 +33,15 @@ from ftqp.errors import FtqpError
 from ftqp.simulation import simulate
 
 from . import controller_scenarios as cs
+from .controller_oracle import BoundQP, PreviewMPC
 
 OUT = Path(__file__).resolve().parent / "results" / "controllers"
 
 RECOVERY_TOL = 0.01
 """End-effector velocity error (m/s) below which a run counts as recovered, once it stays below."""
+
+NORM_FLOOR = 1e-3
+"""``MPCWeights.norm_floor`` of the "norm" mpc runs (m/s): a tenth of :data:`RECOVERY_TOL`."""
 
 
 @dataclass(frozen=True)
@@ -53,18 +57,34 @@ class Spec:
     """Run on every ``every``-th scenario only."""
     feedback: float = 0.0
     """The mpc controller's task-space feedback gain K (1/s); 0 as the greedy qp's (``simulate``'s default)."""
+    norm_floor: float | None = None
+    """``MPCWeights.norm_floor``: stage weights ``1 / |error|`` along the previous plan (None: plain squares)."""
 
-    def make(self):
+    def make(self, case: cs.Case | None = None):
+        if self.kind == "qp":
+            return BoundQP()  # the greedy qp controller; it also counts its position- and braking-bound steps
+        if self.kind == "preview":
+            reference, first = _healthy_reference(case)
+            return PreviewMPC(horizon=len(reference) - first, plugin=self.plugin, reference=reference)
         if self.kind != "mpc":
             return self.kind
         return MPCController(horizon=self.horizon, plugin=self.plugin, jacobian=self.jacobian,
-                             weights=MPCWeights(feedback=self.feedback))
+                             weights=MPCWeights(feedback=self.feedback, norm_floor=self.norm_floor))
+
+
+def _healthy_reference(case: cs.Case) -> tuple[np.ndarray, int]:
+    """The healthy run's end-effector velocity per step (m/s) and the first fault's step."""
+    res = simulate(case.arm, case.trajectory, case.q0, (), controller="compensate", dt=cs.DT, nominal="resolved")
+    return res.xd_actual, round(case.faults[0].time / cs.DT)
 
 
 def specs(quick: bool, all_plugins: bool) -> list[Spec]:
     out = [Spec("compensate", "compensate"), Spec("restart", "restart"), Spec("qp", "qp"),
            Spec("mpc hpipm N=10", "mpc", 10, "hpipm"), Spec("mpc hpipm N=50", "mpc", 50, "hpipm"),
            Spec("mpc hpipm N=150", "mpc", 150, "hpipm"),
+           Spec("mpc hpipm N=50 norm", "mpc", 50, "hpipm", norm_floor=NORM_FLOOR),
+           Spec("mpc hpipm N=150 norm", "mpc", 150, "hpipm", norm_floor=NORM_FLOOR),
+           Spec("preview", "preview", plugin="hpipm"),
            Spec("mpc hpipm N=50 plan", "mpc", 50, "hpipm", "plan", every=4),
            Spec("mpc hpipm N=50 K=20", "mpc", 50, "hpipm", feedback=20.0, every=4),
            Spec("mpc qpoases N=10", "mpc", 10, "qpoases"),
@@ -86,7 +106,7 @@ def _recovery(t: np.ndarray, err: np.ndarray, t_fault: float) -> float | None:
 
 def run_one(case: cs.Case, spec: Spec) -> dict:
     """One controller on one scenario: the benchmark's metrics."""
-    ctrl = spec.make()
+    ctrl = spec.make(case)
     tic = time.perf_counter()
     try:
         res = simulate(case.arm, case.trajectory, case.q0, case.faults, controller=ctrl, dt=cs.DT,
@@ -118,6 +138,8 @@ def run_one(case: cs.Case, spec: Spec) -> dict:
                    solve_ms_max=float(solve.max()), solve_cpu_ms_median=float(np.median(cpu)))
     elif "qp_fallbacks" in x:
         row.update(failures=x["qp_fallbacks"], last_failure=x["qp_last_failure"])
+        if "bound_steps" in x:
+            row.update(bound_steps=x["bound_steps"], bound_joints=[j + 1 for j in x["bound_joints"]])
     else:
         row.update(failures=0)
     return row

@@ -310,6 +310,7 @@ def test_solver_failures_mid_run_fall_back_to_the_greedy_qp_and_are_counted_in_t
     ({"layout": "banded"}, "unknown mpc layout"),
     ({"plugin": "hpipm", "layout": "dense"}, "needs the staged"),
     ({"jacobian": "exact"}, "unknown mpc jacobian mode"),
+    ({"target": "future"}, "unknown mpc target mode"),
     ({"fallback_solver": "nope"}, "nope"),
     ({"options": 3}, "options must be a dict"),
 ])
@@ -373,3 +374,54 @@ def test_the_readme_quotes_the_committed_mpc_run():
     assert f"`--feedback 20`: {rows['greedy qp, feedback 20']['rms_position_error_mm']:.2f} mm" in text
     assert f"from {mpc['max_position_error_mm']:.2f} to {rows['mpc hpipm N=150']['max_position_error_mm']:.2f} mm" \
         in text
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"norm_floor": 0.0}, "norm_floor"), ({"norm_floor": -1e-3}, "norm_floor"), ({"norm_floor": np.inf}, "norm_floor"),
+    ({"norm_floor": "1e-3"}, "norm_floor"), ({"velocity": -1.0}, "velocity"), ({"feedback": np.nan}, "feedback"),
+    ({"regularisation": True}, "regularisation"),
+])
+def test_bad_weights_are_input_errors(kwargs, message):
+    from ftqp.controllers import MPCWeights
+
+    with pytest.raises(InputError, match=message):
+        MPCWeights(**kwargs)
+
+
+def test_the_ramp_target_extrapolates_the_last_change_and_the_held_one_does_not():
+    step = _limited_step()
+    later = _limited_step()
+    later.qd_nom[1] += 0.1  # the nominal command changes between the two steps
+    for mode in ("held", "ramp"):
+        ctrl = MPCController(horizon=4, plugin="hpipm", target=mode)
+        ctrl._lag = np.zeros(3)
+        first = ctrl._targets(step)
+        np.testing.assert_allclose(first, step.J @ step.qd_nom, atol=1e-15)  # no past yet: held
+        second = np.broadcast_to(ctrl._targets(later), (4, 3))
+        x0, x1 = step.J @ step.qd_nom, later.J @ later.qd_nom
+        expected = x1 + np.arange(4)[:, None] * (x1 - x0) if mode == "ramp" else np.tile(x1, (4, 1))
+        np.testing.assert_allclose(second, expected, atol=1e-15)
+    assert ctrl.extra()["mpc_target"] == "ramp"
+
+
+def test_norm_weights_are_the_inverse_errors_of_the_shifted_plan_and_change_the_objective_accordingly():
+    from ftqp.controllers import MPCWeights
+
+    step = _limited_step()
+    healthy = list(step.fault.healthy)
+    guess = np.random.default_rng(5).uniform(-1, 1, (6, len(healthy)))
+    ctrl = MPCController(horizon=6, plugin="hpipm", weights=MPCWeights(feedback=0.0, norm_floor=0.05))
+    ctrl._lag = np.zeros(3)
+    J_H = step.J[:, healthy]
+    target = step.J @ step.qd_nom
+    r = np.linalg.norm(guess @ J_H.T - target, axis=1)
+    s = 1 / np.maximum(r, 0.05)
+    hz = ctrl._horizon(step, healthy, guess)
+    plain = MPCController(horizon=6, plugin="hpipm", weights=MPCWeights(feedback=0.0))
+    plain._lag = np.zeros(3)
+    ref = plain._horizon(step, healthy, guess)
+    reg = 2e-9 * np.eye(len(healthy))
+    for k in range(6):
+        np.testing.assert_allclose(hz.blocks[k] - reg, (ref.blocks[k] - reg) * s[k] / s.mean(), rtol=1e-12)
+    # Without a previous plan, the squares are summed as in Eq. M2.
+    np.testing.assert_array_equal(ctrl._horizon(step, healthy, None).blocks, ref.blocks)

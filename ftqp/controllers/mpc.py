@@ -30,6 +30,10 @@ FEASIBILITY_TOL = 1e-7
 BRAKE_CHORDS = 6
 """Terminal braking rows per joint: chords of the braking travel up to the plan's fastest final speed (Eq. M5)."""
 
+TARGETS = ("held", "ramp")
+"""The target over the horizon (Eq. M2): this step's held (``"held"``), or extrapolated along its change over the
+last step (``"ramp"``: stage k targets ``x_t + k (x_t - x_{t-1})``, from past commands only, docs/simulation.md)."""
+
 JACOBIANS = ("frozen", "plan")
 """Where the horizon's Jacobians are evaluated: at the current configuration for every stage (``"frozen"``), or
 stage k at the configuration the previous plan, shifted by one step, reaches at k (``"plan"``, docs/simulation.md)."""
@@ -50,11 +54,33 @@ class MPCWeights:
     regularisation : float
         On ``|v_k - qd_nom_H|^2``, the change from the nominal command ((rad/s)^-2); small, so that
         with N = 1 and no limit active the plan is the paper's minimum-change compensation (Eq. 56).
+    norm_floor : float or None
+        None: the squares of the errors are summed (Eq. M2). A speed ``f`` (m/s): stage k's velocity term is
+        weighted by ``1 / max(r_k, f)`` (scaled to mean 1), ``r_k`` the error of the previous plan (shifted) at
+        k, so that the objective approximates the sum of the errors' norms, the benchmark's integrated
+        velocity error (one reweighting per step, docs/simulation.md).
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        A weight that is negative or not finite, or a ``norm_floor`` that is not a positive number.
     """
 
     velocity: float = 1.0
     feedback: float = 20.0
     regularisation: float = 1e-9
+    norm_floor: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("velocity", "feedback", "regularisation"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (
+                    np.isfinite(value) and value >= 0):
+                raise InputError(f"mpc weight {name} must be a finite number >= 0, got {value!r}")
+        f = self.norm_floor
+        if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float, np.floating))
+                              or not (np.isfinite(f) and f > 0)):
+            raise InputError(f"mpc norm_floor must be None or a positive speed (m/s), got {f!r}")
 
     def __post_init__(self) -> None:
         for name in ("velocity", "feedback", "regularisation"):
@@ -78,6 +104,8 @@ class MPCController(Controller):
         The QP's layout (:mod:`ftqp.controllers.mpc_layouts`); None: staged for hpipm and OSQP, dense otherwise.
     jacobian : {"frozen", "plan"}
         The horizon's Jacobians (:data:`JACOBIANS`).
+    target : {"held", "ramp"}
+        The target velocity over the horizon (:data:`TARGETS`).
     weights : MPCWeights
         Objective weights.
     options : dict or None
@@ -118,6 +146,7 @@ class MPCController(Controller):
     plugin: str = "qpoases"
     layout: str | None = None
     jacobian: str = "frozen"
+    target: str = "held"
     weights: MPCWeights = field(default_factory=MPCWeights)
     options: dict | None = None
     fallback_solver: str = "daqp"
@@ -141,6 +170,8 @@ class MPCController(Controller):
             raise InputError(f"weights must be an MPCWeights, got {type(self.weights).__name__}")
         if self.jacobian not in JACOBIANS:
             raise InputError(f"unknown mpc jacobian mode {self.jacobian!r}; use one of {JACOBIANS}")
+        if self.target not in TARGETS:
+            raise InputError(f"unknown mpc target mode {self.target!r}; use one of {TARGETS}")
         if self.options is not None and not isinstance(self.options, dict):
             raise InputError(f"options must be a dict of CasADi options or None, got {self.options!r}")
         self.fallback_solver = registry.check(self.fallback_solver)
@@ -164,12 +195,14 @@ class MPCController(Controller):
         self._plan: np.ndarray | None = None
         self._plan_joints: tuple[int, ...] = ()
         self._lag = None
+        self._last_target: np.ndarray | None = None
         self._checked = False
 
     def extra(self) -> dict:
         times = np.asarray(self.solve_times) * 1e3
         return {"mpc_horizon": self.horizon, "mpc_plugin": self.plugin, "mpc_layout": self.layout,
-                "mpc_jacobian": self.jacobian, "mpc_solves": self.solves, "mpc_relaxed": self.relaxed,
+                "mpc_jacobian": self.jacobian, "mpc_target": self.target, "mpc_solves": self.solves,
+                "mpc_relaxed": self.relaxed,
                 "mpc_fallbacks": self.fallbacks, "mpc_last_failure": self.last_failure,
                 "mpc_solve_ms_median": float(np.median(times)) if times.size else None,
                 "mpc_solve_ms_p95": float(np.percentile(times, 95)) if times.size else None,
@@ -251,10 +284,25 @@ class MPCController(Controller):
         return np.concatenate([J_H[None], J[:, :rows][:, :, idx]])
 
     def _targets(self, step: StepState) -> np.ndarray:
-        """The target end-effector velocity, held over the horizon (Eq. M2): ``J qd_nom + K e``, shape (m,).
+        """The target end-effector velocity (Eq. M2): ``x_t = J qd_nom + K e``, held (shape (m,)) or, with
+        ``target="ramp"``, ``x_t + k (x_t - x_{t-1})`` at stage k (shape (N, m)).
 
-        A subclass may return one target per stage, shape (N, m) (a preview of the reference)."""
-        return step.J @ step.qd_nom + self.weights.feedback * self._lag
+        A subclass may return any one target per stage (a preview of the reference)."""
+        x = step.J @ step.qd_nom + self.weights.feedback * self._lag
+        last, self._last_target = self._last_target, x
+        if self.target == "held" or last is None or last.shape != x.shape:
+            return x
+        return x[None] + np.arange(self.horizon)[:, None] * (x - last)[None]
+
+    def _stage_weights(self, Js: np.ndarray, target: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
+        """Per-stage factors on the velocity term (Eq. M2), shape (N,): ones, or with ``weights.norm_floor``
+        ``1 / max(|J_k g_k - target_k|, floor)`` along the shifted previous plan ``g``, scaled to mean 1."""
+        floor = self.weights.norm_floor
+        if floor is None or guess is None:
+            return np.ones(Js.shape[0])
+        r = np.linalg.norm(np.einsum("kmi,ki->km", Js, guess) - target, axis=1)
+        s = 1.0 / np.maximum(r, floor)
+        return s / s.mean()
 
     def _horizon(self, step: StepState, idx: list[int], guess: np.ndarray | None) -> Horizon:
         """The plan's data at this step (Eq. M2-M5)."""
@@ -264,9 +312,10 @@ class MPCController(Controller):
         target = np.broadcast_to(self._targets(step), (N, step.J.shape[0]))
         Js = self._jacobians(step, idx, guess)
         # Eq. M2: stage k costs w_v |J_k v_k - target|^2 + w_r |v_k - qd_nom_H|^2, times 2 for 1/2 v'Hv + g'v.
+        stage = w.velocity * self._stage_weights(Js, target, guess)[:, None]
         JtJ = np.einsum("kmi,kmj->kij", Js, Js)
-        blocks = 2.0 * (w.velocity * 0.5 * (JtJ + JtJ.transpose(0, 2, 1)) + w.regularisation * np.eye(nh))
-        grads = -2.0 * (w.velocity * np.einsum("kmi,km->ki", Js, target) + w.regularisation * qd_nom_H)
+        blocks = 2.0 * (stage[:, :, None] * 0.5 * (JtJ + JtJ.transpose(0, 2, 1)) + w.regularisation * np.eye(nh))
+        grads = -2.0 * (stage * np.einsum("kmi,km->ki", Js, target) + w.regularisation * qd_nom_H)
         arm = step.arm
         inf = np.full(nh, np.inf)
 
@@ -378,4 +427,5 @@ def _reachable(lb0, ub0, reach, qd_max, a, has_stop, lo, hi, N: int, dt: float) 
     return ~(travel + stop < room * (1 - 1e-9))
 
 
-__all__ = ["BRAKE_CHORDS", "FEASIBILITY_TOL", "JACOBIANS", "MPCController", "MPCWeights", "available_plugins"]
+__all__ = ["BRAKE_CHORDS", "FEASIBILITY_TOL", "JACOBIANS", "TARGETS", "MPCController", "MPCWeights",
+           "available_plugins"]
