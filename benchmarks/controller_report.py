@@ -199,7 +199,8 @@ def write_report(data: dict, out: Path) -> None:
                      "step time median / p95 / max (ms)", "solve processor time, median (ms)", "failures"],
                     _summary_rows(data))
     cols = [c for c in ("compensate", "qp", "mpc hpipm N=10", "mpc hpipm N=50", "mpc hpipm N=150",
-                        "mpc hpipm N=50 norm", "mpc hpipm N=150 norm", "preview", "mpc hpipm N=50 plan")
+                        "mpc hpipm N=50 norm", "mpc hpipm N=150 norm", "mpc hpipm N=50 ramp", "mpc hpipm N=150 ramp",
+                        "preview", "mpc hpipm N=50 plan")
             if c in data["controllers"]]
     lines += ["", "## Per scenario", "", "Integrated velocity error (mm) / time to recover (ms). Greedy bound: the "
               "greedy qp's steps held by a position or braking bound (its joints, 1-based); compensation breaks: "

@@ -2,14 +2,18 @@
 
 Scenarios (:mod:`benchmarks.controller_scenarios`): Panda, iiwa 7, PA-10 and the UR5 from URDF, dt = 1 ms,
 one- and two-joint faults while a joint moves fast towards a position limit (20 scenarios; quick: 4).
-Controllers: compensate (the paper), restart, qp (the greedy limit-aware QP with braking), mpc on hpipm
-(staged layout) at N = 10, 50, 150, with the Jacobian frozen and, at N = 50 on every fourth scenario, along
-the plan and with the position feedback K = 20 1/s (the others have K = 0, as the qp controller has no
-feedback), and mpc on a
-second plugin: qpOASES (dense) at N = 10 on every scenario and DAQP (dense) at N = 50 on every fourth.
-No second plugin runs at N = 150: the dense layout's 900 variables cost qpOASES and DAQP seconds per solve,
-and OSQP on the staged layout took 1.4 s of processor time per solve at N = 50 and stopped at its iteration cap
-on 3 of 20 (``--all-plugins`` adds OSQP at N = 50 and 150 on every fourth scenario anyway).
+Controllers: compensate (the paper), restart, qp (the greedy limit-aware QP with braking; it also counts the
+steps on which a position or braking bound holds it, :class:`benchmarks.controller_oracle.BoundQP`), mpc on
+hpipm (staged layout) at N = 10, 50, 150 with the target held and the Jacobian frozen, at N = 50 and 150 with
+the stages weighted by their inverse error (``norm``, the integrated error's norm rather than its square) and
+with the target extrapolated along its last change (``ramp``), at N = 50 on every fourth scenario along the
+plan and with the position feedback K = 20 1/s (the others have K = 0, as the qp controller has no feedback);
+``preview``, mpc over the rest of the run given the healthy run's future end-effector velocity (an oracle no
+causal controller is: what planning could gain at most, :class:`benchmarks.controller_oracle.PreviewMPC`);
+and mpc on a second plugin: qpOASES (dense) at N = 10 on every scenario and DAQP (dense) at N = 50 on every
+fourth. No second plugin runs at N = 150: the dense layout's 900 variables cost qpOASES and DAQP seconds per
+solve, and OSQP on the staged layout took 1.4 s of processor time per solve at N = 50 and stopped at its
+iteration cap on 3 of 20 (``--all-plugins`` adds OSQP at N = 50 and 150 on every fourth scenario anyway).
 
 Writes benchmarks/results/controllers/{results.json, REPORT.md, *.png}.
 
@@ -59,6 +63,8 @@ class Spec:
     """The mpc controller's task-space feedback gain K (1/s); 0 as the greedy qp's (``simulate``'s default)."""
     norm_floor: float | None = None
     """``MPCWeights.norm_floor``: stage weights ``1 / |error|`` along the previous plan (None: plain squares)."""
+    target: str = "held"
+    """``MPCController.target``: the target held over the horizon, or extrapolated along its last change."""
 
     def make(self, case: cs.Case | None = None):
         if self.kind == "qp":
@@ -68,7 +74,7 @@ class Spec:
             return PreviewMPC(horizon=len(reference) - first, plugin=self.plugin, reference=reference)
         if self.kind != "mpc":
             return self.kind
-        return MPCController(horizon=self.horizon, plugin=self.plugin, jacobian=self.jacobian,
+        return MPCController(horizon=self.horizon, plugin=self.plugin, jacobian=self.jacobian, target=self.target,
                              weights=MPCWeights(feedback=self.feedback, norm_floor=self.norm_floor))
 
 
@@ -84,6 +90,8 @@ def specs(quick: bool, all_plugins: bool) -> list[Spec]:
            Spec("mpc hpipm N=150", "mpc", 150, "hpipm"),
            Spec("mpc hpipm N=50 norm", "mpc", 50, "hpipm", norm_floor=NORM_FLOOR),
            Spec("mpc hpipm N=150 norm", "mpc", 150, "hpipm", norm_floor=NORM_FLOOR),
+           Spec("mpc hpipm N=50 ramp", "mpc", 50, "hpipm", target="ramp"),
+           Spec("mpc hpipm N=150 ramp", "mpc", 150, "hpipm", target="ramp"),
            Spec("preview", "preview", plugin="hpipm"),
            Spec("mpc hpipm N=50 plan", "mpc", 50, "hpipm", "plan", every=4),
            Spec("mpc hpipm N=50 K=20", "mpc", 50, "hpipm", feedback=20.0, every=4),

@@ -12,14 +12,14 @@ STRUCTURED = ("hpipm",)
 SPARSE = ("osqp",)
 """Dense-or-sparse plugins that take the staged layout by default (its matrices are sparse, the dense ones are not)."""
 
-HPIPM_OPTIONS = {"mode": "speed_abs", "res_m_max": 1e-10, "mu0": 1.0, "warm_start": 0, "iter_max": 100}
+HPIPM_OPTIONS = {"mode": "speed_abs", "res_m_max": 1e-9, "mu0": 1.0, "warm_start": 0, "iter_max": 100}
 """HPIPM's settings (``casadi.conic(..., {"hpipm": ...})``), chosen on recorded plans (docs/simulation.md, "Speed").
 
-"speed_abs" skips iterative refinement and stops on the duality measure alone; held to ``1e-10`` there (its
-default is ``1e-8``) its plans' objective is within ``3e-8`` of the "balance" mode's (lower on most) for 40 %
-less processor time at N = 150. ``mu0 = 1`` (the objective's scale, (m/s)^2) saves an iteration. A primal warm
-start (``warm_start = 1``) saves none: an interior-point method restarts from the central path. The default
-iteration cap of "speed_abs" (15) stops a few plans short; 100 does not."""
+"speed_abs" skips iterative refinement and stops on the duality measure alone; held to ``1e-9`` there (its
+default is ``1e-8``) its plans' objective is within ``1e-6`` of the "balance" mode's (lower on most) for a third
+less processor time at N = 150; at ``1e-10`` some plans without the braking rows (M5) stall at the iteration
+cap. ``mu0 = 1`` (the objective's scale, (m/s)^2) saves an iteration. A primal warm start
+(``warm_start = 1``) saves none: an interior-point method restarts from the central path."""
 
 TOLERANCES = {"osqp": 1e-5}
 """Largest excess over a bound (rad/s or rad) accepted in a plan from a plugin that meets bounds only to
