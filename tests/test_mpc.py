@@ -166,7 +166,8 @@ def test_the_staged_and_dense_layouts_reach_the_same_optimum_on_different_solver
     costs = {k: _objective(ctrl, step, v) for k, v in plans.items()}
     ref = costs["qpoases", "dense"]
     for key, cost in costs.items():
-        rtol = 1e-4 if key[0] == "osqp" else 1e-7  # OSQP stops at eps_abs = 1e-6
+        # OSQP stops at eps_abs = 1e-6; hpipm ("speed_abs") at a duality measure of 1e-9, about 1e-6 of the cost.
+        rtol = {"osqp": 1e-4, "hpipm": 2e-6}.get(key[0], 1e-7)
         assert abs(cost - ref) <= rtol * max(1.0, abs(ref)), (key, cost, ref)
     # The limits bind: joint 1 cannot reach its nominal speed (acceleration limit) nor keep it (position).
     step0 = plans["qpoases", "dense"][0, 0]
@@ -246,12 +247,12 @@ def test_leaving_untracked_positions_out_changes_no_plan():
     full.command(step)
     assert full._layouts[(hz.N, hz.nh, hz.dt, hz.tracked_joints)].tracked == tuple(range(hz.nh))
     # The same optimum as with every position state and as the dense layout on an active-set solver (the plan's
-    # self-motion is set by the 1e-9 regularisation only, so the costs are compared, to the interior point's 1e-7).
+    # self-motion is set by the 1e-9 regularisation only, so the costs are compared, to hpipm's 2e-6 as above).
     dense = MPCController(horizon=60, plugin="qpoases")
     dense.command(step)
     ref = _objective(dense, step, dense._plan)
     for plan in (ctrl._plan, full._plan):
-        assert abs(_objective(ctrl, step, plan) - ref) <= 1e-7 * ref
+        assert abs(_objective(ctrl, step, plan) - ref) <= 2e-6 * ref
     _within_limits(step, ctrl._plan)
 
 
