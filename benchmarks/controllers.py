@@ -17,7 +17,7 @@ iteration cap on 3 of 20 (``--all-plugins`` adds OSQP at N = 50 and 150 on every
 
 Writes benchmarks/results/controllers/{results.json, REPORT.md, *.png}.
 
-    python -m benchmarks.controllers            # 20 scenarios, about 20 min on a loaded 2-core machine
+    python -m benchmarks.controllers            # 20 scenarios, about 40 min on a loaded 2-core machine
     python -m benchmarks.controllers --quick    # 4 scenarios
     python -m benchmarks.controllers --report-only   # REPORT.md and the plot again from results.json
 """

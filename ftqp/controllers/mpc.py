@@ -72,22 +72,14 @@ class MPCWeights:
     norm_floor: float | None = None
 
     def __post_init__(self) -> None:
+        numbers = (int, float, np.floating, np.integer)
         for name in ("velocity", "feedback", "regularisation"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (
-                    np.isfinite(value) and value >= 0):
-                raise InputError(f"mpc weight {name} must be a finite number >= 0, got {value!r}")
-        f = self.norm_floor
-        if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float, np.floating))
-                              or not (np.isfinite(f) and f > 0)):
-            raise InputError(f"mpc norm_floor must be None or a positive speed (m/s), got {f!r}")
-
-    def __post_init__(self) -> None:
-        for name in ("velocity", "feedback", "regularisation"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-                    or not (np.isfinite(value) and value >= 0):
+            if isinstance(value, bool) or not isinstance(value, numbers) or not (np.isfinite(value) and value >= 0):
                 raise InputError(f"MPCWeights.{name} must be a finite number >= 0, got {value!r}")
+        f = self.norm_floor
+        if f is not None and (isinstance(f, bool) or not isinstance(f, numbers) or not (np.isfinite(f) and f > 0)):
+            raise InputError(f"MPCWeights.norm_floor must be None or a positive speed (m/s), got {f!r}")
 
 
 @dataclass
