@@ -190,3 +190,24 @@ def test_guess_active_multipliers_are_relative_to_the_largest():
         assert activeset.guess_active(u, lb, ub, z).tolist() == [1, -1, 0, 0], unit
     # A z_box shorter than u is not the bound multipliers: ignored.
     assert activeset.guess_active(u, lb, ub, np.ones(3)).tolist() == [0, 0, 0, 0]
+
+
+def test_the_certified_point_names_its_problem_and_leaves_the_callers_arrays_alone():
+    """``w = J u - b``, ``steps`` a count, ``lexicographic`` True for both stages and False for the weighted QP,
+    ``active`` of int8 (a copy: the caller's guess is not written to)."""
+    rng = np.random.default_rng(70)
+    for _ in range(10):
+        J, b, lb, ub = _problem(rng, "random")
+        guess = np.zeros(J.shape[1], dtype=np.int8)
+        for lam in (0.0, 0.1):
+            point = activeset.solve(J, b, lb, ub, guess, lam=lam)
+            assert point.lexicographic is (lam == 0.0)
+            np.testing.assert_allclose(point.w, J @ point.u - b, rtol=0, atol=1e-14)
+            assert isinstance(point.steps, int) and 0 <= point.steps <= activeset.max_steps(J.shape[1])
+            assert point.active.dtype == np.int8
+        assert not guess.any()
+    # A guess of another integer type is taken as well.
+    J, b, lb, ub = _problem(rng, "random")
+    point = activeset.solve(J, b, lb, ub, np.zeros(J.shape[1], dtype=np.int64))
+    assert point.active.dtype == np.int8
+    np.testing.assert_allclose(point.u, brute_force(J, b, lb, ub).u, rtol=0, atol=1e-8)

@@ -146,11 +146,10 @@ def guess_active(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, z_box: np.ndarra
 class _Problem:
     """The data of one (normalised) problem and the constants its checks share."""
 
-    __slots__ = ("J", "_pinned", "b", "b_norm", "lam", "lb", "m", "noise", "rank_tol", "scale", "ub")
+    __slots__ = ("J", "_pinned", "b", "b_norm", "lam", "lb", "noise", "rank_tol", "scale", "ub")
 
     def __init__(self, J, b, lb, ub, lam, norms=None):
         self.J, self.b, self.lb, self.ub, self.lam = J, b, lb, ub, lam
-        self.m = J.shape[0]
         if norms is None:
             norms = math.hypot(*J.ravel().tolist()), math.hypot(*b.tolist())
         self.scale, self.b_norm = norms
@@ -169,7 +168,7 @@ class _Problem:
     def face(self, act: np.ndarray) -> tuple[np.ndarray, Face]:
         """The optimum on the face of ``act`` (held joints at their bounds) and the face's factorisation."""
         free = act == 0
-        u = np.where(act < 0, self.lb, self.ub)
+        u = np.where(act < 0, self.lb, self.ub)  # pragma: no mutate (the free joints' entries are overwritten)
         u[free] = 0.0
         face = Face(self.J[:, free], self.lam, self.scale)
         u[free] = face.solve(self.b - self.J.dot(u))

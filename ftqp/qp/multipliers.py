@@ -22,8 +22,9 @@ DUAL_RTOL = 1e-9
 
 
 def _constant_mask(value: bool) -> np.ndarray:
-    mask = np.full(256, value)
-    mask.setflags(write=False)
+    # Run once, at import: mutmut activates a mutant only after the import, so mutants of these lines never run.
+    mask = np.full(256, value)  # pragma: no mutate (runs at import only)
+    mask.setflags(write=False)  # pragma: no mutate (runs at import only)
     return mask
 
 
@@ -152,10 +153,9 @@ def multipliers(pr, u, held, face, w, g, nu, z_A) -> tuple:
     if nu is None:
         nu = -face.dual(u[~held])
     z2 = np.zeros(u.shape[0])
-    if z_A is None and held.any():
+    if z_A is None:
         z_A = -(u[held] + pr.J[:, held].T.dot(nu))
-    if z_A is not None:
-        z2[held] = z_A
+    z2[held] = z_A
     return z1, nu, z2
 
 
@@ -168,8 +168,10 @@ def sign_feasible_shift(J_F, J_W, z_W, act_W, tol) -> np.ndarray | None:
     from scipy.optimize import linprog
 
     # Right sign: z <= 0 at a lower bound (act -1), z >= 0 at an upper bound: -act (z - J_W^T delta) <= tol.
+    # Aimed at half the tolerance: the answer is a vertex, on the boundary of the constraints it asks for,
+    # which the rounding of z - J_W^T delta would push past a full tolerance about half the time.
     A_ub = act_W[:, None] * J_W.T
-    b_ub = tol + act_W * z_W
+    b_ub = 0.5 * tol + act_W * z_W
     m = J_W.shape[0]
     eq = J_F.shape[1] > 0
     res = linprog(np.zeros(m), A_ub=A_ub, b_ub=b_ub, A_eq=J_F.T if eq else None, b_eq=np.zeros(J_F.shape[1]) if eq

@@ -1,0 +1,213 @@
+"""The certificate's sign tests (ftqp/qp/multipliers.py) decide faces exactly as the brute force does.
+
+``activeset.solve(..., steps=0)`` on a face is the certificate alone: it returns a point only if the
+face's optimum passes both stages' sign tests. The references: brute-force enumeration of the faces of the
+box (tests/reference.py) for the lexicographic QP, scipy's BVLS on the augmented system for the weighted QP,
+and faces built by hand whose multipliers are known in closed form.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from ftqp.qp import activeset, multipliers
+from tests.reference import brute_force
+
+
+def _corner_problem(rng, m: int, h: int, held: int):
+    """``b = J u*`` with ``held`` joints of ``u*`` at a bound: the optimum sits on a degenerate face (zero jump,
+    more joints at bounds than ``h - m``, so ``J_F`` may leave stage 2's ``nu`` free)."""
+    J = rng.standard_normal((m, h))
+    J /= np.linalg.norm(J)
+    centre, width = rng.uniform(-0.5, 0.5, h), rng.uniform(0.01, 0.3, h)
+    lb, ub = centre - width, centre + width
+    u = rng.uniform(lb, ub)
+    side = rng.integers(0, 2, held)
+    u[:held] = np.where(side, ub[:held], lb[:held])
+    return J, J @ u, lb, ub
+
+
+def _random_problem(rng, kind: str):
+    m, h = int(rng.integers(1, 4)), int(rng.integers(2, 5))
+    J = rng.standard_normal((m, h))
+    if kind == "rank_deficient" and min(m, h) > 1:
+        J = rng.standard_normal((m, 1)) @ rng.standard_normal((1, h))
+    if kind == "duplicate":
+        J[:, -1] = J[:, 0]
+    if kind == "tiny_column":  # zero up to rounding: zero on every face (ranks relative to the whole J)
+        J[:, -1] = 1e-17 * rng.standard_normal(m)
+    J /= np.linalg.norm(J)
+    centre, width = rng.uniform(-0.3, 0.3, h), rng.uniform(0.05, 0.6, h)
+    lb, ub = centre - width, centre + width
+    if kind == "pinned":
+        lb[0] = ub[0] = centre[0]
+    if kind == "reachable":  # zero jump: stage 2 decides every face
+        return J, J @ rng.uniform(lb, ub), lb, ub
+    b = rng.standard_normal(m)
+    return J, b / np.linalg.norm(b), lb, ub
+
+
+def _problems():
+    rng = np.random.default_rng(11)
+    for kind in ("random", "rank_deficient", "duplicate", "tiny_column", "pinned", "reachable"):
+        for _ in range(12):
+            yield kind, _random_problem(rng, kind)
+    for m, h, held in ((2, 3, 2), (2, 4, 3), (3, 4, 2), (1, 3, 2)):
+        for _ in range(15):
+            yield f"corner {m}x{h}", _corner_problem(rng, m, h, held)
+
+
+def _touching(u, lb, ub):
+    """The face of a point: -1 / +1 where it is at its bound (to rounding), 0 elsewhere."""
+    tol = 1e-12 * (1.0 + np.abs(u).max())
+    return np.where(np.abs(u - lb) <= tol, -1, np.where(np.abs(u - ub) <= tol, 1, 0)).astype(np.int8)
+
+
+def test_every_face_the_certificate_accepts_is_the_optimum_and_the_optimum_face_is_accepted(monkeypatch):
+    """Soundness on all 3^h faces, completeness on the optimum's own face, every kind of degeneracy."""
+    shifts = {"asked": 0, "found": 0}
+    original = multipliers.sign_feasible_shift
+
+    def counted(*args):
+        shifts["asked"] += 1
+        delta = original(*args)
+        shifts["found"] += delta is not None
+        return delta
+
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", counted)
+    accepted = 0
+    for kind, (J, b, lb, ub) in _problems():
+        ref = brute_force(J, b, lb, ub).u
+        scale = 1.0 + np.abs(ref).max()
+        for face in itertools.product((-1, 0, 1), repeat=J.shape[1]):
+            act = np.array(face, dtype=np.int8)
+            point = activeset.solve(J, b, lb, ub, act, steps=0)
+            if point is not None:
+                accepted += 1
+                np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-8 * scale, err_msg=f"{kind} {face}")
+                assert 0.0 <= point.dual_violation <= 1.0
+                # Stage 2's stationarity, u + J^T nu + z2 = 0, with z2 = 0 on the free joints.
+                residual = point.u + J.T @ point.nu + point.z2
+                np.testing.assert_allclose(residual, 0.0, atol=1e-9 * (1.0 + np.abs(point.nu).max()))
+                assert np.all(point.z2[act == 0] == 0.0)
+        own = _touching(ref, lb, ub)
+        point = activeset.solve(J, b, lb, ub, own, steps=0)
+        assert point is not None, (kind, own.tolist())
+    assert accepted > 150
+    # The premise: stage 2's linear program over the free part of nu was needed, and found a shift.
+    assert shifts["found"] > 20 and shifts["asked"] > shifts["found"]
+
+
+# ---------------------------------------------------------------- the tolerances, on faces built by hand
+
+_EPS = np.finfo(float).eps
+
+
+def _check_face(J, b, lb, ub, act, lam=0.0):
+    point = activeset.solve(J, b, lb, ub, np.array(act, dtype=np.int8), lam=lam, steps=0)
+    return None if point is None else point.dual_violation
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.9, 1.1, 1.5])
+def test_stage1_tolerance_is_the_jumps_scale_plus_its_rounding(ratio):
+    """Joint 2 held at its upper bound -0.2, the target 0.2 + delta lower: releasing it would shrink the jump by
+    ``mu = delta`` (along ``d = e_2``; ``j_2 = (0.5, 1, 0)`` also moves the free joint 1). The tolerance is
+    ``DUAL_RTOL ||b|| + 64 max(m, h) eps ||J||_F max|u|`` and the violation ``mu / tol``."""
+    J = np.array([[1.0, 0.5], [0.0, 1.0], [0.0, 0.0]])
+    lb, ub = np.array([-1.0, -1.0]), np.array([1.0, -0.2])
+    b0 = np.array([0.2, -0.2, 1.0])
+    tol = multipliers.DUAL_RTOL * np.linalg.norm(b0) + 64 * 3 * _EPS * 1.5 * 0.3  # u = (0.3, -0.2)
+    b = b0 - np.array([0.0, ratio * tol, 0.0])
+    found = _check_face(J, b, lb, ub, [0, 1])
+    if ratio < 1:
+        assert found == pytest.approx(ratio, rel=1e-4)
+    else:
+        assert found is None
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.9, 1.1, 1.5])
+def test_stage1_tolerance_with_nothing_lost_is_the_rounding_of_the_jump(ratio):
+    """b = 0: joint 2 held at 0.5 (its lower bound; the right sign), joint 3 at its upper bound ``epsilon``: releasing
+    joint 3 would shrink the jump by ``epsilon``, against ``64 max(m, h) eps ||J||_F max|u|`` alone."""
+    J = np.eye(3)
+    tol = 64 * 3 * _EPS * np.sqrt(3.0) * 0.5
+    lb, ub = np.array([-1.0, 0.5, -1.0]), np.array([1.0, 1.0, ratio * tol])
+    found = _check_face(J, np.zeros(3), lb, ub, [0, -1, 1])
+    if ratio < 1:
+        assert found == pytest.approx(ratio, rel=1e-6)
+    else:
+        assert found is None
+
+
+@pytest.mark.parametrize(("ratio", "certified"), [(1.2, True), (1.6, False)])
+def test_stage2_multipliers_are_measured_along_the_feasible_direction(ratio, certified):
+    """Zero jump; joint 2 held at its upper bound 0.3 with ``z_2 = -(u_2 - p_2 u_1)`` of the wrong sign, ``p_2 = 1``
+    (``J = [1, 1]``): ``z_2 / sqrt(1 + p_2^2)`` against ``DUAL_RTOL (1 + max|u|)``."""
+    J = np.array([[1.0, 1.0]])
+    tol = multipliers.DUAL_RTOL * 1.3  # max|u| = 0.3
+    z = ratio * tol  # unnormalised: beyond the tolerance either way
+    b = np.array([0.6 - z])  # u_1 = b - 0.3, u_2 - u_1 = z
+    found = _check_face(J, b, np.array([-1.0, -1.0]), np.array([1.0, 0.3]), [0, 1])
+    if certified:
+        assert found == pytest.approx(ratio / np.sqrt(2.0), rel=1e-5)
+    else:
+        assert found is None
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.9, 1.1, 1.5])
+def test_weighted_tolerance(ratio):
+    """``min 1/2 ||J u - b||^2 + lam/2 ||u||^2`` with joint 2 held at its upper bound 0.2 and a gradient
+    ``g_2 = (0.2 - b_2) + lam 0.2`` that pushes it inwards; tolerance
+    ``DUAL_RTOL (||J||_F (||b|| + ||J||_F max|u|) + lam max|u|)``."""
+    J, lam = np.eye(2), 0.5
+    b0 = np.array([0.3, 0.3])  # u_1 = 0.3 / 1.5 = 0.2 = u_2: max|u| = 0.2
+    scale = np.sqrt(2.0)
+    tol = multipliers.DUAL_RTOL * (scale * (np.linalg.norm(b0) + scale * 0.2) + lam * 0.2)
+    b = b0 - np.array([0.0, ratio * tol])
+    found = _check_face(J, b, np.array([-1.0, -1.0]), np.array([1.0, 0.2]), [0, 1], lam=lam)
+    if ratio < 1:
+        assert found == pytest.approx(ratio, rel=1e-4)
+    else:
+        assert found is None
+
+
+def test_no_wrong_multiplier_no_violation():
+    """An interior optimum, a face whose held joints all have clear right signs, and a pinned joint (held
+    whatever its multiplier): a violation of 0."""
+    J = np.eye(2)
+    box = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    assert _check_face(J, np.array([0.3, -0.2]), *box, [0, 0]) == 0.0
+    assert _check_face(J, np.array([2.0, -3.0]), *box, [1, -1]) == 0.0
+    assert _check_face(J, np.array([2.0, -3.0]), *box, [1, -1], lam=0.1) == 0.0
+    pinned = (np.array([-1.0, 0.4]), np.array([1.0, 0.4]))  # joint 2 at 0.4, its target -0.2
+    assert _check_face(J, np.array([0.3, -0.2]), *pinned, [0, 1]) == 0.0
+    assert _check_face(J, np.array([0.3, -0.2]), *pinned, [0, -1]) == 0.0
+
+
+@pytest.mark.parametrize("ratio", [0.0, 0.5, 0.9])
+def test_joints_within_the_stage1_tolerance_are_tested_by_stage2(ratio):
+    """Joints 2 and 3 have the same column ``e_2`` and are held at 0.3 (upper bound) and 0.1 (lower bound);
+    their stage-1 multipliers, ``+mu`` and ``-mu``, are within the tolerance (``ratio``), so neither is held by
+    stage 1. Stage 2 then needs one ``nu_2`` with ``0.3 + nu_2 <= 0 <= 0.1 + nu_2``: none, the face is refused
+    (moving both towards 0.2 keeps ``J u`` and shrinks ``||u||``)."""
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    b0 = np.array([0.2, 0.4, 1.0])
+    tol = multipliers.DUAL_RTOL * np.linalg.norm(b0) + 64 * 3 * _EPS * np.sqrt(3.0) * 0.3
+    lb, ub = np.array([-1.0, -1.0, 0.1]), np.array([1.0, 0.3, 1.0])
+    assert _check_face(J, b0 - np.array([0.0, ratio * tol, 0.0]), lb, ub, [0, 1, -1]) is None
+    # The premise: with the two joints apart (0.1 and 0.1), the same face is certified.
+    assert _check_face(J, b0 - np.array([0.0, 0.2 + ratio * tol, 0.0]), lb, np.array([1.0, 0.1, 1.0]),
+                       [0, 1, -1]) is not None
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 255, 256, 257, 1000])
+def test_masks_are_constant_arrays_of_any_length(n):
+    for value in (True, False):
+        mask = multipliers._mask(value, n)
+        np.testing.assert_array_equal(mask, np.full(n, value))
+        assert mask.dtype == bool
+        if n <= 256:  # a view of a shared constant: nobody may write to it
+            assert not mask.flags.writeable
