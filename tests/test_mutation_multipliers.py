@@ -158,16 +158,18 @@ def test_stage2_multipliers_are_measured_along_the_feasible_direction(ratio, cer
 
 
 @pytest.mark.parametrize("ratio", [0.5, 0.9, 1.1, 1.5])
-def test_weighted_tolerance(ratio):
-    """``min 1/2 ||J u - b||^2 + lam/2 ||u||^2`` with joint 2 held at its upper bound 0.2 and a gradient
-    ``g_2 = (0.2 - b_2) + lam 0.2`` that pushes it inwards; tolerance
-    ``DUAL_RTOL (||J||_F (||b|| + ||J||_F max|u|) + lam max|u|)``."""
-    J, lam = np.eye(2), 0.5
-    b0 = np.array([0.3, 0.3])  # u_1 = 0.3 / 1.5 = 0.2 = u_2: max|u| = 0.2
-    scale = np.sqrt(2.0)
-    tol = multipliers.DUAL_RTOL * (scale * (np.linalg.norm(b0) + scale * 0.2) + lam * 0.2)
-    b = b0 - np.array([0.0, ratio * tol])
-    found = _check_face(J, b, np.array([-1.0, -1.0]), np.array([1.0, 0.2]), [0, 1], lam=lam)
+@pytest.mark.parametrize(("a", "lam", "b1"), [(1.0, 0.5, 0.3), (0.25, 0.05, 0.1)])
+def test_weighted_tolerance(ratio, a, lam, b1):
+    """``min 1/2 ||J u - b||^2 + lam/2 ||u||^2``, ``J = a I``, with joint 2 held at its upper bound 0.2 and a
+    gradient ``g_2 = a (0.2 a - b_2) + 0.2 lam`` that pushes it inwards; tolerance
+    ``DUAL_RTOL (||J||_F (||b|| + ||J||_F max|u|) + lam max|u|)`` (below 1e-9 in the second case)."""
+    J, c = a * np.eye(2), 0.2
+    u1 = a * b1 / (a * a + lam)  # the free joint's optimum
+    b2 = (a * a + lam) * c / a  # g_2 = 0 there
+    scale, top = a * np.sqrt(2.0), max(abs(u1), c)
+    tol = multipliers.DUAL_RTOL * (scale * (np.hypot(b1, b2) + scale * top) + lam * top)
+    b = np.array([b1, b2 - ratio * tol / a])
+    found = _check_face(J, b, np.array([-1.0, -1.0]), np.array([1.0, c]), [0, 1], lam=lam)
     if ratio < 1:
         assert found == pytest.approx(ratio, rel=1e-4)
     else:
