@@ -141,7 +141,7 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
         if m == 1:
             g00 = dot("kc,kc->c", Jt[0], Jt[0])
             inv = 1.0 / g00
-            good = g00 > 0
+            good = (inv > 0) & (inv < np.inf)  # g00 neither 0 nor beyond the floating-point range
             Ginv = ((inv,),)
         elif m == 2:
             g00, g01, g11 = (dot("kc,kc->c", Jt[i], Jt[j]) for i, j in ((0, 0), (0, 1), (1, 1)))
@@ -194,10 +194,11 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
 def _right_inverse_route(Jz, b):
     """Indices of well-conditioned full-row-rank members and their ``u``, for ``m > 3``."""
     m = Jz.shape[1]
-    G = Jz @ np.swapaxes(Jz, 1, 2)
-    tr = np.trace(G, axis1=1, axis2=2)
-    det = np.linalg.det(G)
+    # Entries beyond the floating-point range make G, det or the bound inf or NaN: those members take the SVD.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        G = Jz @ np.swapaxes(Jz, 1, 2)
+        tr = np.trace(G, axis1=1, axis2=2)
+        det = np.linalg.det(G)
         bound = tr * (tr / (m - 1)) ** (m - 1) / det
     good = np.flatnonzero((det > 0) & (tr > 0) & (bound < COND_LIMIT))
     if good.size == 0:
