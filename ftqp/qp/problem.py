@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 from qpsolvers import Problem
 
+from .._validation import as_vector
 from ..errors import InputError, LimitsError, OutputError, ShapeError, UnknownNameError
 from ..fault import check_inputs
 from ..limits import Limits
@@ -48,6 +49,9 @@ DEFAULT_LAM = 1e-6
 
 In the units of ``J_H^T J_H``: m^2/rad^2 for position rows.
 """
+
+_CAP = 1e300
+"""Where :meth:`QPProblem.active` caps an infinite bound before scaling its tolerance."""
 
 _STAGE1_CACHE: dict[tuple[int, int, float], tuple[np.ndarray, ...]] = {}
 _INDEX_CACHE: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
@@ -62,7 +66,7 @@ def joint_index(n: int, locked: tuple[int, ...], healthy: tuple[int, ...]) -> tu
     cached = _INDEX_CACHE.get(key)
     if cached is None:
         cached = (_readonly(np.array(healthy, dtype=np.intp)), _readonly(np.array(locked, dtype=np.intp)))
-        if len(_INDEX_CACHE) < 4096:
+        if len(_INDEX_CACHE) < 4096:  # pragma: no mutate (equivalent: the size bound of a cache)
             _INDEX_CACHE[key] = cached
     return cached
 
@@ -90,7 +94,7 @@ def _stage1_constants(h: int, m: int, lam: float) -> tuple[np.ndarray, ...]:
             _readonly(np.full(h + m, -np.inf)),
             _readonly(np.full(h + m, np.inf)),
         )
-        if len(_STAGE1_CACHE) < 256:
+        if len(_STAGE1_CACHE) < 256:  # pragma: no mutate (equivalent: the size bound of a cache)
             _STAGE1_CACHE[key] = cached
     return cached
 
@@ -193,11 +197,7 @@ class QPProblem:
         """
         if self.method != "lexicographic":
             raise InputError("stage2 exists only for method='lexicographic'")
-        h = self.J_H.shape[1]
-        u1 = np.asarray(u1, dtype=float)
-        if u1.shape != (h,):
-            raise ShapeError(f"u1 must have shape ({h},), got {u1.shape}")
-        return stage2_problem(self.J_H, self.lb, self.ub, u1)
+        return stage2_problem(self.J_H, self.lb, self.ub, as_vector(u1, "u1", self.J_H.shape[1]))
 
     def stages(self) -> int:
         """How many QPs the method solves: 2 (lexicographic) or 1 (weighted)."""
@@ -217,8 +217,8 @@ class QPProblem:
     def active(self, u_H: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
         """Which bound each healthy joint's ``u`` sits on: -1 lower, +1 upper, 0 none (shape (h,))."""
         # Infinite bounds are capped (not masked) before scaling: inf - inf would be NaN; this is the hot path.
-        tol_lo = rtol * (1.0 + np.minimum(np.abs(self.lb), 1e300))
-        tol_hi = rtol * (1.0 + np.minimum(np.abs(self.ub), 1e300))
+        tol_lo = rtol * (1.0 + np.minimum(np.abs(self.lb), _CAP))
+        tol_hi = rtol * (1.0 + np.minimum(np.abs(self.ub), _CAP))
         act = (u_H >= self.ub - tol_hi).view(np.int8) - (u_H <= self.lb + tol_lo).view(np.int8)
         return act
 
@@ -237,7 +237,7 @@ class QPProblem:
         if self.method == "lexicographic":
             lines.append(f"  stage 2: min 1/2||u||^2  s.t. J_H u = J_H u1, lb <= u <= ub   ({h} variables)")
         lines.append("  joint        lb (rad/s)       ub (rad/s)")
-        for k, lo, hi in zip(self.healthy, self.lb, self.ub, strict=True):
+        for k, lo, hi in zip(self.healthy, self.lb, self.ub, strict=True):  # pragma: no mutate (equal lengths)
             lines.append(f"  {k + 1:5d} {lo:16.6g} {hi:16.6g}")
         return "\n".join(lines)
 
@@ -272,7 +272,8 @@ class QPProblem:
     def load(cls, path) -> QPProblem:
         """Load a problem saved by :meth:`save` (``InputError`` if the file is missing or not such a problem)."""
         try:
-            with np.load(Path(path), allow_pickle=False) as data:
+            # allow_pickle None or omitted is numpy's default False; True is tested (tests/test_mutation_problem.py).
+            with np.load(Path(path), allow_pickle=False) as data:  # pragma: no mutate (equivalent: see above)
                 J, qd = data["J"], data["qd"]
                 locked = data["locked"].tolist()
                 lb, ub = np.array(data["lb"], dtype=float), np.array(data["ub"], dtype=float)
@@ -324,7 +325,7 @@ def check_method(method: str, lam) -> float:
     return lam
 
 
-def bounds_for(limits: Limits | None, qd: np.ndarray, healthy: tuple[int, ...]):
+def bounds_for(limits: Limits | None, qd: np.ndarray, healthy: np.ndarray):
     """Bounds ``(lb, ub)`` on ``u`` for the healthy joints and the limit conflicts settled on the way."""
     if limits is None:
         h = len(healthy)
@@ -333,7 +334,7 @@ def bounds_for(limits: Limits | None, qd: np.ndarray, healthy: tuple[int, ...]):
         raise LimitsError(f"limits must be an ftqp.Limits, got {type(limits).__name__}")
     if limits.n is not None and limits.n != qd.shape[0]:
         raise LimitsError(f"limits are for {limits.n} joints but the arm has {qd.shape[0]}")
-    return limits.resolve(qd, healthy if isinstance(healthy, np.ndarray) else list(healthy))
+    return limits.resolve(qd, healthy)
 
 
 def build(
