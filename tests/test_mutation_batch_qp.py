@@ -7,6 +7,7 @@ and certificate) and the brute force over the faces of the box (tests/reference.
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -169,3 +170,80 @@ def test_the_result_of_a_batch_with_an_infeasible_member():
         one = ftqp.solve(J[i], qd[i], np.flatnonzero(mask[i]).tolist(), limits[i])
         codes = [-1 if a == "lower" else 1 if a == "upper" else 0 for a in one.active]
         np.testing.assert_array_equal(res.active[i], codes)
+
+
+def test_exactly_ten_members_are_named_without_more():
+    _, J, qd, mask = _random_stack(27, 12, 2, 4)
+    bad = J.copy()
+    bad[2:12, 0, 1] = np.nan
+    with pytest.raises(NonFiniteError, match=r"^J contains NaN or inf in members \[2, 3, 4, 5, 6, 7, 8, 9, 10, 11\] "
+                                             r"\(0-based\)$"):
+        ftqp.solve_batch(bad, qd, mask)
+
+
+def test_shared_limits_that_conflict_or_cannot_hold_on_some_members():
+    """One ``Limits`` for all, which cannot hold on member 1 (infeasible) and conflicts on every member (settled by
+    priority): each feasible member, after the infeasible one too, as ftqp.solve, with its conflicts."""
+    rng, J, qd, mask = _random_stack(28, 6, 3, 5)
+    qd_prev = np.array([0.0, 0.0, 0.0, 1.5, 0.0])
+    shared = ftqp.Limits(qd_max=1.0, dqd_max=0.3, qd_prev=qd_prev, qdd_max=200.0, dt=1e-3)
+    qd[:] = rng.uniform(-0.1, 0.1, (6, 5))
+    qd[:, 3] = 1.5   # joint 4 (1-based): the acceleration limit keeps it above qd_max, which yields
+    qd[1, 2] = 0.6   # joint 3 of member 1: the acceleration limit and dqd_max exclude each other
+    mask[:] = False
+    mask[:, 0] = True
+    res = ftqp.solve_batch(J, qd, mask, shared)
+    assert list(res.infeasible) == [1] and res.infeasible[1].joints == [2]
+    with pytest.raises(ftqp.errors.InfeasibleBoundsError):
+        ftqp.solve(J[1], qd[1], [0], shared)
+    ok = [0, 2, 3, 4, 5]
+    assert sorted(res.conflicts) == ok
+    for i in ok:
+        one = ftqp.solve(J[i], qd[i], [0], shared)
+        assert one.conflicts and res.conflicts[i] == one.conflicts
+        assert res.status[i] is MemberStatus.OPTIMAL
+        np.testing.assert_allclose(res.u[i], one.u, rtol=0, atol=1e-9 * max(np.abs(one.u).max(), 1e-300))
+
+
+@pytest.mark.parametrize("exponent", [-40, 40])
+def test_velocities_and_limits_scaled_by_powers_of_two(exponent):
+    """Velocities and limits scaled by ``a = 2^e`` scale ``u`` by ``a``; each member the brute force's optimum,
+    answered by the batch itself (no fallback)."""
+    rng, J, qd, mask = _random_stack(29, 30, 3, 6)
+    a = 2.0 ** exponent
+    u_cf = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1)
+    limits = [ftqp.Limits(dqd_max=rng.uniform(0.2, 0.8, 6) * u * a) for u in u_cf]
+    res = ftqp.solve_batch(J, qd * a, mask, limits)
+    assert res.certified.all() and not res.fell_back.any() and not res.fast_path.any()
+    for i in range(30):
+        H = np.flatnonzero(~mask[i])
+        lb, ub = limits[i].bounds(qd[i] * a, H.tolist())
+        ref = brute_force(J[i][:, H], J[i][:, mask[i]] @ qd[i, mask[i]], lb / a, ub / a)
+        assert res.jump_norm[i] / a == pytest.approx(ref.jump, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(res.u[i, H] / a, ref.u, rtol=0, atol=1e-8 * np.abs(ref.u).max())
+
+
+def test_the_fallback_uses_the_solver_asked_for_and_reports_its_active_bounds(monkeypatch):
+    solve_module = importlib.import_module("ftqp.qp.solve")  # the module; ftqp.qp.solve is also the function
+    asked = []
+    real = solve_module.solve
+
+    def recording(*args, **kwargs):
+        asked.append(kwargs.get("solver"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(solve_module, "solve", recording)
+    rng, J, qd, mask = _random_stack(30, 8, 3, 6)
+    u_cf = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1)
+    limits = [ftqp.Limits(dqd_max=rng.uniform(0.2, 0.8, 6) * u) for u in u_cf]
+    res = ftqp.solve_batch(J, qd, mask, limits, max_steps=0, solver="proxqp")
+    assert res.fell_back.sum() == len(asked) > 0 and set(asked) == {"proxqp"}
+    assert res.certified.all()
+    seen = set()
+    for i in np.flatnonzero(res.fell_back):
+        one = real(J[i], qd[i], np.flatnonzero(mask[i]).tolist(), limits[i], solver="proxqp")
+        codes = [-1 if a == "lower" else 1 if a == "upper" else 0 for a in one.active]
+        assert res.active.dtype == np.int8
+        np.testing.assert_array_equal(res.active[i], codes)
+        seen.update(codes)
+    assert seen == {-1, 0, 1}
