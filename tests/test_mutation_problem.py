@@ -247,3 +247,28 @@ def test_stage1_constants_are_built_once_per_shape():
     assert problem._stage1_constants(4, 3, 0.0) is first
     assert problem._stage1_constants(4, 3, 1e-3) is not first
     assert all(not arr.flags.writeable for arr in first)
+
+
+def test_load_checks_the_bounds_it_reads(tmp_path):
+    J, qd, _ = _fault(2, 3, [0])
+    base = {"J": J, "qd": qd, "locked": np.array([0]), "method": np.array("lexicographic"), "lam": np.array(0.0)}
+    np.savez(tmp_path / "ints.npz", lb=np.array([-1, -2]), ub=np.array([1, 2]), **base)
+    back = ftqp.QPProblem.load(tmp_path / "ints.npz")
+    assert back.lb.dtype == np.float64 and back.ub.dtype == np.float64
+    np.testing.assert_array_equal(back.ub, [1.0, 2.0])
+    for lb, ub in ((np.zeros(3), np.ones(2)), (np.zeros(2), np.ones(1))):
+        np.savez(tmp_path / "short.npz", lb=lb, ub=ub, **base)
+        with pytest.raises(ShapeError, match=r"short\.npz: lb and ub need one entry per healthy joint \(2\), got "):
+            ftqp.QPProblem.load(tmp_path / "short.npz")
+
+
+def test_save_into_a_missing_directory_is_an_output_error(tmp_path):
+    prob = ftqp.build(*_fault(2, 3, [0]))
+    with pytest.raises(ftqp.errors.OutputError, match=r"^cannot write .*fault\.npz: No such file or directory$"):
+        prob.save(tmp_path / "missing" / "fault.npz")
+
+
+def test_a_lost_contribution_beyond_the_range_is_inf_without_a_warning():
+    J = np.full((2, 3), 1e200)
+    prob = ftqp.build(J, np.array([1e200, 0.0, 0.0]), [0])
+    assert np.isinf(prob.b).all()
