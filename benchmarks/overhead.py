@@ -29,6 +29,15 @@ Run alone (it writes ``benchmarks/results/overhead.json``)::
     python -m benchmarks.overhead            # 10 configurations, 200 calls per median
     python -m benchmarks.overhead --quick
 
+Wall time on a loaded machine is noisy; instruction counts are not.
+``--loop KIND --reps R`` only calls one side (``solve``, ``direct`` or
+``pipeline``) R times on each of the 280 single faults of 40 configurations,
+for callgrind; the count per solve is the difference of two runs divided by
+280 (docs/qp.md, section 5)::
+
+    PYTHONHASHSEED=0 OPENBLAS_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file=/dev/null \
+        python -m benchmarks.overhead --loop solve --reps 1      # and --reps 0
+
 The breakdown of ``ftqp.solve``'s time (cProfile, cumulative, per call) is
 part of the result, to say where the time goes.
 """
@@ -314,6 +323,24 @@ def measure(quick: bool = False) -> dict:
     }
 
 
+LOOP_CONFIGS = 40
+"""Configurations of ``--loop`` (7 single faults each, active limits)."""
+
+
+def loop(kind: str, reps: int) -> int:
+    """Call one side ``reps`` times on each of the ``7 * LOOP_CONFIGS`` faults (after 5 warm-up calls); the count."""
+    cases = panda_cases(LOOP_CONFIGS, active=True)
+    solve, _ = api()
+    sides = {"solve": partial(solve, solver="daqp"), "direct": DirectDAQP(), "pipeline": Pipeline()}
+    fn = sides[kind]
+    for case in cases[:5]:
+        fn(*case)
+    for _ in range(reps):
+        for case in cases:
+            fn(*case)
+    return reps * len(cases)
+
+
 def main(argv=None) -> int:
     """Run :func:`measure` alone, print its figures and write ``benchmarks/results/overhead.json``."""
     import argparse
@@ -322,7 +349,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.overhead", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 configurations, 30 calls per median")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "overhead.json")
+    parser.add_argument("--loop", choices=("solve", "direct", "pipeline"),
+                        help="only call this side, --reps times per fault (for an instruction count)")
+    parser.add_argument("--reps", type=int, default=1, help="calls per fault with --loop")
     args = parser.parse_args(argv)
+    if args.loop is not None:
+        loop(args.loop, args.reps)
+        return 0
     out = measure(quick=args.quick)
     figures = {k: v for k, v in out.items() if k != "profile"}
     args.out.write_text(json.dumps(figures, indent=2) + "\n")
