@@ -320,10 +320,9 @@ def test_bad_layouts_and_jacobian_modes_are_input_errors(kwargs, message):
         MPCController(**kwargs)
 
 
-def test_options_a_plugin_rejects_are_an_input_error():
-    ctrl = MPCController(horizon=3, plugin="hpipm", options={"hpipm": {"no_such_option": 1}})
-    with pytest.raises(InputError, match="casadi:hpipm rejects"):
-        ctrl.command(_limited_step())
+def test_options_a_plugin_rejects_are_an_input_error_at_construction():
+    with pytest.raises(InputError, match=r"casadi:hpipm rejects the mpc option hpipm\.no_such_option"):
+        MPCController(horizon=3, plugin="hpipm", options={"hpipm": {"no_such_option": 1}})
 
 
 def test_the_terminal_braking_rows_bound_the_braking_travel_from_above_and_closely():

@@ -21,7 +21,7 @@ from ..backends import registry
 from ..errors import InfeasibleBoundsError, InputError, SolverError
 from .base import Controller, StepState
 from .mpc_layouts import LAYOUTS, Horizon
-from .mpc_plugins import TOLERANCES, available_plugins, check_plugin, pick_layout, plugin_options
+from .mpc_plugins import TOLERANCES, available_plugins, check_options, check_plugin, pick_layout, plugin_options
 from .qp import QPController
 
 FEASIBILITY_TOL = 1e-7
@@ -111,7 +111,8 @@ class MPCController(Controller):
     Raises
     ------
     ftqp.errors.InputError
-        A horizon that is not a positive integer, an unknown layout or Jacobian mode, or the dense layout on hpipm.
+        A horizon that is not a positive integer, an unknown layout or Jacobian mode, the dense layout on hpipm,
+        or ``options`` the plugin rejects (the message names the option; CasADi's suggestions for an unknown one).
     ftqp.errors.UnknownNameError
         A plugin that is not available here (the message lists those that are).
     ftqp.errors.InfeasibleBoundsError
@@ -166,6 +167,7 @@ class MPCController(Controller):
             raise InputError(f"unknown mpc target mode {self.target!r}; use one of {TARGETS}")
         if self.options is not None and not isinstance(self.options, dict):
             raise InputError(f"options must be a dict of CasADi options or None, got {self.options!r}")
+        check_options(self.plugin, self.layout, self.verbose, self.options)
         self.fallback_solver = registry.check(self.fallback_solver)
         self._solvers: dict[tuple, object] = {}
         self._layouts: dict[tuple, object] = {}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 
 from ..errors import InputError, UnknownNameError
 
@@ -81,6 +82,75 @@ def plugin_options(plugin: str, verbose: bool, structure: dict | None = None, ex
     return _merge(options, extra or {})
 
 
+STRUCTURE_OPTIONS = ("N", "nx", "nu", "ng")
+"""hpipm's options that describe the staged layout's shape: ftqp sets them, a caller's value would contradict it."""
+
+
+def check_options(plugin: str, layout: str, verbose: bool, options: dict | None) -> None:
+    """Raise :class:`ftqp.errors.InputError` naming the first of ``options`` that ``casadi:plugin`` rejects.
+
+    The options are tried on a one-joint, one-step probe of ``layout`` (the shape does not matter to them);
+    when the plugin rejects them, each option is tried alone to name the culprit.
+    """
+    if not options:
+        return
+    taken = sorted(set(options) & set(STRUCTURE_OPTIONS)) if plugin in STRUCTURED else []
+    if taken:
+        raise InputError(f"mpc options may not set {', '.join(taken)}: casadi:{plugin}'s staged layout shape, "
+                         f"which ftqp sets")
+    reason = _rejection(plugin, layout, verbose, options)
+    if reason is None:
+        return
+    for path, value in _leaves(options):
+        alone = _rejection(plugin, layout, verbose, _nested(path, value))
+        if alone is not None:
+            raise InputError(f"casadi:{plugin} rejects the mpc option {'.'.join(path)}={value!r}: {alone}")
+    raise InputError(f"casadi:{plugin} rejects the mpc controller's options: {reason}")
+
+
+def _rejection(plugin: str, layout: str, verbose: bool, options: dict) -> str | None:
+    """Why ``casadi.conic`` rejects ``options`` on a probe of ``layout``, in one line; None if it accepts them."""
+    import casadi as ca
+
+    from ..backends.base import silenced
+    from .mpc_layouts import LAYOUTS
+
+    probe = LAYOUTS[layout](1, 1, 1e-3, 1)
+    try:
+        with silenced(not verbose):
+            ca.conic("ftqp_mpc_probe", plugin, {"h": probe.sp_h, "a": probe.sp_a},
+                     plugin_options(plugin, verbose, getattr(probe, "options", None), options))
+    except RuntimeError as exc:
+        return _one_line(str(exc))
+    return None
+
+
+def _one_line(message: str) -> str:
+    """CasADi's error message without its source locations and assertion text; its suggestions kept."""
+    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    suggestions = [m.group(1) for line in lines if (m := re.match(r'> "([^"]+)"', line))]
+    unknown = next((m.group(1) for line in lines if (m := re.search(r"Unknown option: (\S+)", line))), None)
+    if unknown is not None:
+        hint = f"; did you mean one of {', '.join(suggestions)}?" if suggestions else ""
+        return f"unknown option {unknown!r}{hint}"
+    text = [line for line in lines if not line.startswith(("Assertion", "Use print_options"))]
+    return re.sub(r"^\S*\.cpp:\d+:\s*", "", (text or lines or ["rejected"])[-1])
+
+
+def _leaves(options: dict, path: tuple[str, ...] = ()):
+    for key, value in options.items():
+        if isinstance(value, dict) and value:
+            yield from _leaves(value, (*path, str(key)))
+        else:
+            yield (*path, str(key)), value
+
+
+def _nested(path: tuple[str, ...], value):
+    for key in reversed(path):
+        value = {key: value}
+    return value
+
+
 def _merge(base: dict, extra: dict) -> dict:
     out = dict(base)
     for key, value in extra.items():
@@ -88,5 +158,5 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-__all__ = ["HPIPM_OPTIONS", "SPARSE", "STRUCTURED", "TOLERANCES", "available_plugins", "check_plugin", "pick_layout",
-           "plugin_options"]
+__all__ = ["HPIPM_OPTIONS", "SPARSE", "STRUCTURED", "STRUCTURE_OPTIONS", "TOLERANCES", "available_plugins",
+           "check_options", "check_plugin", "pick_layout", "plugin_options"]
