@@ -26,7 +26,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from operator import attrgetter
 
 import numpy as np
 
@@ -34,7 +33,7 @@ from .._validation import as_mask, count
 from ..backends import registry
 from ..batch import row_norms
 from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
-from ..limits import Limits
+from ..limits import Limits, stack_bound_data
 from . import activeset, batch_activeset, batch_closed_form
 from .batch_certificate import Members, take
 from .batch_closed_form import scalings as _scalings
@@ -161,7 +160,7 @@ def _check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _limits_list(limits, B: int, n: int):
     """``None``, one shared :class:`Limits` (sized to ``n``) or one entry per member, checked; for a sequence,
-    also the members' bounds data (:func:`_bound_data`)."""
+    also the members' bounds data (:func:`ftqp.limits.stack_bound_data`)."""
     if limits is None:
         return None, None
     if isinstance(limits, Limits):
@@ -170,9 +169,9 @@ def _limits_list(limits, B: int, n: int):
         raise LimitsError(f"limits must be an ftqp.Limits, None or a sequence of them, got {type(limits).__name__}")
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
-    if set(map(type, limits)) == {Limits} and set(map(_size, limits)) == {n}:
-        # Every entry a Limits sized for these joints: nothing to check member by member.
-        return limits, _stacked([lim.bound_data for lim in limits], n)
+    data = stack_bound_data(limits, n)
+    if data is not None:  # every entry a Limits sized for these joints, or None: nothing to check one by one
+        return limits, data
     out = list(limits)
     for i, lim in enumerate(out):
         if lim is None:
@@ -181,10 +180,7 @@ def _limits_list(limits, B: int, n: int):
             raise LimitsError(f"limits[{i}] must be an ftqp.Limits or None, got {type(lim).__name__}")
         if lim.n != n:
             out[i] = lim.for_joints(n)
-    return out, _bound_data(out, n)
-
-
-_size = attrgetter("n")
+    return out, stack_bound_data(out, n)  # every entry now sized for these joints, or None
 
 
 # Bounds -------------------------------------------------------------------------------------------------
@@ -225,18 +221,6 @@ def _bounds(limits, data, qd: np.ndarray, mask: np.ndarray):
         if found:
             conflicts[i] = found
     return lb, ub, infeasible, conflicts
-
-
-def _bound_data(limits: list[Limits | None], n: int) -> np.ndarray:
-    """The members' :attr:`ftqp.Limits.bound_data` stacked, shape (B, 3, n) (None: unbounded)."""
-    unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)])
-    return _stacked([unbounded if lim is None else lim.bound_data for lim in limits], n)
-
-
-def _stacked(blocks: list[np.ndarray], n: int) -> np.ndarray:
-    """Float64 (3, n) blocks, C-ordered, as one (B, 3, n) array: one ``bytes.join``, a copy at memory speed,
-    where ``np.array`` of a list of small arrays pays several times more per member."""
-    return np.frombuffer(b"".join(blocks), dtype=float).reshape(len(blocks), 3, n)
 
 
 # The call -----------------------------------------------------------------------------------------------
