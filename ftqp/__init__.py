@@ -13,6 +13,7 @@ reports number joints 1..n as the paper does.
 from . import errors, models
 from .backends.registry import solvers
 from .batch import BatchResult, closed_form_batch
+from .batch_limits import BatchLimits
 from .closed_form import (
     ZERO_JUMP_CONDITIONS,
     MappingResult,
@@ -33,6 +34,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ZERO_JUMP_CONDITIONS",
+    "BatchLimits",
     "BatchQPResult",
     "BatchResult",
     "DHArm",

@@ -26,9 +26,7 @@ raises :class:`~ftqp.errors.InfeasibleBoundsError`.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
 from numbers import Integral
-from operator import attrgetter
 
 import numpy as np
 
@@ -220,8 +218,8 @@ class Limits:
                 _readonly(getattr(self, name))
         self.after_min, self.after_max = _readonly(lo), _readonly(hi)
         self.bound_data = _readonly(np.stack([lo, hi, self.dqd_max]))
-        # What stack_bound_data joins: bytes join at memory speed, where reading an array's buffer is a Python
-        # call per member. Empty for limits of any size, which must be sized (for_joints) first.
+        # What ftqp.batch_limits.stack_bound_data joins for many members: bytes join at memory speed, where
+        # reading an array's buffer is a Python call per member. Empty for limits of any size (sized first).
         self._bound_bytes = self.bound_data.tobytes() if self.n else b""
 
     @staticmethod
@@ -429,28 +427,4 @@ class Limits:
         return f"Limits(n={self.n or 'any'}, {', '.join(kinds) or 'none'}{dt})"
 
 
-_BOUND_BYTES = attrgetter("_bound_bytes")
-
-
-def stack_bound_data(limits: Sequence[Limits | None], n: int) -> np.ndarray | None:
-    """The :attr:`Limits.bound_data` of ``B`` members stacked, shape (B, 3, n): rows ``after_min``, ``after_max``
-    and ``dqd_max`` (rad/s) per member, for :func:`ftqp.solve_batch` (docs/qp.md, section 9).
-
-    Entries are :class:`Limits` sized for ``n`` joints, or None (unbounded). A few passes over the entries and
-    one copy of their data, no Python work per joint. None when some entry is neither (not a Limits, another
-    size, of any size): the caller checks those one by one and sizes them (:meth:`Limits.for_joints`).
-    """
-    types = set(map(type, limits))
-    if not all(t is type(None) or issubclass(t, Limits) for t in types):
-        return None
-    if type(None) in types:
-        unbounded = np.array([np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)]).tobytes()
-        blobs = [unbounded if lim is None else lim._bound_bytes for lim in limits]
-    else:
-        blobs = list(map(_BOUND_BYTES, limits))
-    if set(map(len, blobs)) - {24 * n}:  # float64 (3, n) each
-        return None
-    return np.frombuffer(b"".join(blobs), dtype=float).reshape(len(blobs), 3, n)
-
-
-__all__ = ["PRIORITY", "BoundConflict", "Limits", "braking_speed", "stack_bound_data"]
+__all__ = ["PRIORITY", "BoundConflict", "Limits", "braking_speed"]

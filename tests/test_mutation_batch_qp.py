@@ -104,7 +104,8 @@ def test_limits_per_member_of_any_kind():
 
 def test_limits_that_are_not_limits():
     _, J, qd, mask = _random_stack(24, 3, 2, 4)
-    with pytest.raises(LimitsError, match=r"^limits must be an ftqp\.Limits, None or a sequence of them, got str$"):
+    with pytest.raises(LimitsError, match=r"^limits must be an ftqp\.Limits, an ftqp\.BatchLimits, None or a "
+                                          r"sequence of Limits, got str$"):
         ftqp.solve_batch(J, qd, mask, "dqd_max")
     with pytest.raises(LimitsError, match="got dict"):
         ftqp.solve_batch(J, qd, mask, {"dqd_max": 1.0})

@@ -32,8 +32,9 @@ import numpy as np
 from .._validation import as_mask, count
 from ..backends import registry
 from ..batch import row_norms
+from ..batch_limits import BatchLimits, stack_bound_data
 from ..errors import AllJointsLockedError, InfeasibleBoundsError, LimitsError, NonFiniteError, ShapeError
-from ..limits import Limits, stack_bound_data
+from ..limits import Limits
 from . import activeset, batch_activeset, batch_closed_form
 from .batch_certificate import Members, take
 from .batch_closed_form import scalings as _scalings
@@ -159,14 +160,21 @@ def _check_inputs(J, qd, locked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _limits_list(limits, B: int, n: int):
-    """``None``, one shared :class:`Limits` (sized to ``n``) or one entry per member, checked; for a sequence,
-    also the members' bounds data (:func:`ftqp.limits.stack_bound_data`)."""
+    """``None``, one shared :class:`Limits` (sized to ``n``), a :class:`BatchLimits` or one entry per member,
+    checked; for the last two, also the members' bounds data (B, 3, n) (:func:`ftqp.limits.stack_bound_data`)."""
     if limits is None:
         return None, None
     if isinstance(limits, Limits):
         return limits.for_joints(n), None
+    if isinstance(limits, BatchLimits):
+        if limits.n != n:
+            raise LimitsError(f"limits are for {limits.n} joints but J has {n}")
+        if limits.members not in (None, B):
+            raise ShapeError(f"limits holds {limits.members} members for {B}")
+        return limits, np.broadcast_to(limits.bound_data, (B, 3, n))
     if not isinstance(limits, Sequence) or isinstance(limits, str):
-        raise LimitsError(f"limits must be an ftqp.Limits, None or a sequence of them, got {type(limits).__name__}")
+        raise LimitsError("limits must be an ftqp.Limits, an ftqp.BatchLimits, None or a sequence of Limits, got "
+                          f"{type(limits).__name__}")
     if len(limits) != B:
         raise ShapeError(f"limits has {len(limits)} entries for {B} members")
     data = stack_bound_data(limits, n)
@@ -238,8 +246,10 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
         Joint velocities just before each fault (rad/s).
     locked : array_like of bool, shape (B, n)
         True on each member's locked joints; every member keeps a healthy joint.
-    limits : ftqp.Limits, or a sequence of B ftqp.Limits or None, optional
-        One set of limits for every member, or one per member (None: unbounded).
+    limits : ftqp.Limits, ftqp.BatchLimits, or a sequence of B ftqp.Limits or None, optional
+        One set of limits for every member, or one per member: a :class:`~ftqp.BatchLimits` of (B, n)
+        arrays (validated once, read in a few vector operations), or B ``Limits`` objects (None: unbounded),
+        equivalent bit for bit.
     max_steps : int, optional
         Active-set steps allowed in the batch, after the start, before a member
         falls back (default ``ftqp.qp.activeset.max_steps(n)``).
@@ -261,7 +271,8 @@ def solve_batch(J, qd, locked, limits=None, *, max_steps: int | None = None, fal
         Inputs of the wrong shape or mixed shapes, NaN or inf (the members are named), a member with no
         healthy joint; before any work.
     ftqp.errors.LimitsError
-        Limits that are not ``ftqp.Limits``, or sized for another number of joints.
+        Limits that are not ``ftqp.Limits`` or ``ftqp.BatchLimits``, or sized for another number of joints
+        (a ``BatchLimits`` for another number of members: ``ShapeError``).
     ftqp.errors.InputError
         ``max_steps`` that is not a whole number of at least 0.
     ftqp.errors.UnknownNameError
