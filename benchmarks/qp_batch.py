@@ -10,7 +10,12 @@ Three measurements, each in one run, so that their ratios hold on a loaded machi
    ``ftqp.solve`` member by member on a subset; their agreement (jump norm
    within 1e-9 ``||b||``, ``u`` within 1e-7 ``max|u|``).
 2. The same problems with every ``dqd_max`` at 1.5 ``max|u_cf|`` (no limit
-   active): ``solve_batch`` against ``closed_form_batch`` on the same stack.
+   active): ``solve_batch`` against ``closed_form_batch`` on the same stack,
+   with the per-member limits as one ``ftqp.BatchLimits`` of (B, n) arrays
+   and as ``B`` ``ftqp.Limits`` objects (their answers bit for bit equal),
+   one shared ``Limits``, and none; and how far apart the two answers are,
+   in units of what floating point can tell (``cond(J_H) eps ||u||``), the
+   most distant members against their exact answer in rational arithmetic.
 3. Cost growth: planar snakes of 10..500 joints (xy task, one random locked
    joint, ``dqd_max`` of 0.7 ``max|u_cf|`` on every problem, so that every
    member needs the active-set method): seconds per solve for both, the
@@ -18,7 +23,8 @@ Three measurements, each in one run, so that their ratios hold on a loaded machi
    n >= 100), and a plot.
 
 Timings are medians of calls taken in turns (A, B, A, B, ...). Targets (issue 14): at least 200,000 certified
-answers/s and 20x the loop; within 3x of ``closed_form_batch`` with no limit active.
+answers/s and 20x the loop; within 3x of ``closed_form_batch`` with no limit active (per-member limits given as
+one ``BatchLimits``; ``closed_form_limits_objects`` says the same of ``B`` ``Limits`` objects).
 
 Run: ``python -m benchmarks.qp_batch`` (about 2 minutes on a quiet machine; ``--quick`` in under one) writes
 ``benchmarks/results/qp_batch.json`` and ``benchmarks/results/qp_batch_snakes.png``.
@@ -118,23 +124,99 @@ def panda(rows: str, B: int, loop_n: int, repeats: int) -> dict:
             **agreement(res, singles, J[sub], mask[sub])}
 
 
+def as_arrays(limits: list) -> ftqp.BatchLimits:
+    """The stack's per-member ``Limits`` (velocity and ``dqd_max`` limits) as one ``BatchLimits`` of (B, n) arrays."""
+    return ftqp.BatchLimits(qd_max=np.stack([lim.qd_max for lim in limits]),
+                            dqd_max=np.stack([lim.dqd_max for lim in limits]))
+
+
+def exact_closed_form(J: np.ndarray, qd: np.ndarray, locked: np.ndarray) -> np.ndarray | None:
+    """``pinv(J_H) b`` (Eq. 56) of one member in exact rational arithmetic on its floats, rounded once.
+
+    ``b = J_L qd_L`` exactly, then ``u_H = J_H^T (J_H J_H^T)^{-1} b`` by Gaussian elimination on fractions; None
+    unless ``J_H`` (m x h) has full row rank ``m <= h``.
+    """
+    from fractions import Fraction
+
+    healthy, lost = np.flatnonzero(~locked), np.flatnonzero(locked)
+    A = [[Fraction(float(x)) for x in row] for row in J[:, healthy]]
+    m, h = len(A), healthy.size
+    if m > h:
+        return None
+    y = [sum((Fraction(float(J[r, k])) * Fraction(float(qd[k])) for k in lost), Fraction(0)) for r in range(m)]
+    G = [[sum((a * c for a, c in zip(A[i], A[j], strict=True)), Fraction(0)) for j in range(m)] + [y[i]]
+         for i in range(m)]
+    for c in range(m):
+        pivot = next((r for r in range(c, m) if G[r][c] != 0), None)
+        if pivot is None:
+            return None
+        G[c], G[pivot] = G[pivot], G[c]
+        for r in range(m):
+            if r != c and G[r][c] != 0:
+                f = G[r][c] / G[c][c]
+                G[r] = [x - f * z for x, z in zip(G[r], G[c], strict=True)]
+    z = [G[i][m] / G[i][i] for i in range(m)]
+    u = np.zeros(J.shape[1])
+    u[healthy] = [float(sum((A[i][k] * z[i] for i in range(m)), Fraction(0))) for k in range(h)]
+    return u
+
+
+def closed_form_accuracy(res_u, cf_u, J, qd, mask, worst: int = 5) -> dict:
+    """How far apart ``solve_batch`` and ``closed_form_batch`` are, in the units of their accuracy.
+
+    ``pinv(J_H) b`` computed in floating point is known to about ``cond(J_H) eps ||u||``: that is how much any
+    backward-stable algorithm may be off (tests/test_mutants.py holds the fast path to 10 of it). The largest
+    difference is reported as is, relative to ``||u||``, and in units of ``cond(J_H) eps ||u||``; the members
+    of the ``worst`` largest ones are also compared with the exact answer (:func:`exact_closed_form`).
+    """
+    du = np.linalg.norm(res_u - cf_u, axis=1)
+    u_norm = np.maximum(np.linalg.norm(cf_u, axis=1), 1e-300)
+    h = mask.shape[1] - np.count_nonzero(mask, axis=1)
+    cond = np.ones(len(du))
+    for k in np.unique(h):  # the singular values of each J_H, its healthy columns gathered
+        g = np.flatnonzero(h == k)
+        cols = np.argsort(mask[g], axis=1, kind="stable")[:, :k]
+        s = np.linalg.svd(np.take_along_axis(J[g], cols[:, None, :], axis=2), compute_uv=False)
+        cond[g] = s[:, 0] / np.maximum(s[:, -1], 1e-300)
+    unit = cond * np.finfo(float).eps
+    scaled = du / (u_norm * unit)
+    errors = {"solve_batch": [], "closed_form_batch": []}
+    for i in np.lexsort((cond, scaled))[::-1][:worst]:  # where both agree to the bit, the worst conditioned
+        exact = exact_closed_form(J[i], qd[i], mask[i])
+        if exact is not None:
+            for key, u in (("solve_batch", res_u[i]), ("closed_form_batch", cf_u[i])):
+                errors[key].append(float(np.linalg.norm(u - exact) / (np.linalg.norm(exact) * unit[i])))
+    i = int(np.argmax(du))
+    return {"max_u_diff_vs_closed_form": float(du.max()), "max_u_diff_rel_u": float((du / u_norm).max()),
+            "max_u_diff_cond_eps": float(scaled.max()), "worst_member": {"u_norm": float(u_norm[i]),
+                                                                         "cond_J_H": float(cond[i])},
+            "max_cond_J_H": float(cond.max()),
+            "exact_error_cond_eps": {key: max(v) if v else None for key, v in errors.items()}}
+
+
 def no_limit(rows: str, B: int, repeats: int) -> dict:
-    """Measurement 2 on one task: per-member limits, one shared set of limits, and none."""
+    """Measurement 2 on one task: per-member limits (``Limits`` objects and one ``BatchLimits``), one shared set
+    of limits, and none."""
     arm = models.panda()
     J, qd, mask, limits = stack(arm, rows, B, 0.0, seed=15)
+    arrays = as_arrays(limits)
     shared = ftqp.Limits(qd_max=np.full(7, 1e3), dqd_max=1e3)
     t = timed_in_turns({
         "closed_form_batch": lambda: ftqp.closed_form_batch(J, qd, mask),
         "per_member": lambda: ftqp.solve_batch(J, qd, mask, limits),
+        "per_member_arrays": lambda: ftqp.solve_batch(J, qd, mask, arrays),
         "shared": lambda: ftqp.solve_batch(J, qd, mask, shared),
         "none": lambda: ftqp.solve_batch(J, qd, mask),
     }, repeats)
     res = ftqp.solve_batch(J, qd, mask, limits)
+    same = ftqp.solve_batch(J, qd, mask, arrays)
     cf = ftqp.closed_form_batch(J, qd, mask)
     return {"rows": rows, "members": B, "fast_path_share": float(res.fast_path.mean()),
-            "max_u_diff_vs_closed_form": float(np.abs(res.u - cf.u).max()),
+            "arrays_bit_identical": bool(np.array_equal(res.u, same.u) and np.array_equal(res.active, same.active)),
+            **closed_form_accuracy(res.u, cf.u, J, qd, mask),
             "closed_form_per_s": B / t["closed_form_batch"],
-            **{f"ratio_{k}": t[k] / t["closed_form_batch"] for k in ("per_member", "shared", "none")}}
+            **{f"ratio_{k}": t[k] / t["closed_form_batch"] for k in ("per_member", "per_member_arrays", "shared",
+                                                                      "none")}}
 
 
 def snakes(ns, batch_members: int, loop_members: int, repeats: int) -> dict:
@@ -197,11 +279,15 @@ def markdown(out: dict) -> str:
         lines.append(f"| {r['rows']} | {r['members']} | {r['active_share']:.0%} | {r['batch_per_s']:,.0f} | "
                      f"{r['loop_per_s']:,.0f} | {r['speedup']:.0f}x | {r['fell_back']} | {r['agree_share']:.1%} | "
                      f"{r['max_jump_diff_rel_b']:.1e} | {r['max_u_diff_rel']:.1e} |")
-    lines += ["", "| task (no limit active) | closed_form_batch /s | solve_batch per-member limits | shared limits | "
-              "no limits |", "|---|---|---|---|---|"]
+    lines += ["", "| task (no limit active) | closed_form_batch /s | solve_batch, one BatchLimits | B Limits objects | "
+              "shared limits | no limits | max u diff | / ||u|| | / (cond(J_H) eps ||u||) | exact error (solve_batch, "
+              "closed_form_batch) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in out["no_limit"]:
-        lines.append(f"| {r['rows']} | {r['closed_form_per_s']:,.0f} | {r['ratio_per_member']:.2f}x | "
-                     f"{r['ratio_shared']:.2f}x | {r['ratio_none']:.2f}x |")
+        exact = r["exact_error_cond_eps"]
+        lines.append(f"| {r['rows']} | {r['closed_form_per_s']:,.0f} | {r['ratio_per_member_arrays']:.2f}x | "
+                     f"{r['ratio_per_member']:.2f}x | {r['ratio_shared']:.2f}x | {r['ratio_none']:.2f}x | "
+                     f"{r['max_u_diff_vs_closed_form']:.1e} | {r['max_u_diff_rel_u']:.1e} | "
+                     f"{r['max_u_diff_cond_eps']:.2f} | {_pair(exact)} |")
     lines += ["", "| snake n | ftqp.solve (µs) | solve_batch (µs/member) | mean steps | mean active bounds |",
               "|---|---|---|---|---|"]
     for r in out["snakes"]["rows"]:
@@ -215,6 +301,10 @@ def markdown(out: dict) -> str:
     return "\n".join(lines)
 
 
+def _pair(exact: dict) -> str:
+    return ", ".join("-" if v is None else f"{v:.2f}" for v in exact.values())
+
+
 def run(quick: bool = False) -> dict:
     B, loop_n, repeats = (4000, 100, 3) if quick else (20000, 400, 5)
     out = {"panda": [panda(rows, B, loop_n, repeats) for rows in ("xyz", "full")],
@@ -225,7 +315,8 @@ def run(quick: bool = False) -> dict:
         "rate": all(r["batch_per_s"] >= TARGET_RATE for r in out["panda"]),
         "speedup": all(r["speedup"] >= TARGET_SPEEDUP for r in out["panda"]),
         "agreement": all(r["agree_share"] == 1.0 for r in out["panda"]),
-        "closed_form": all(r["ratio_per_member"] <= TARGET_CLOSED_FORM for r in out["no_limit"]),
+        "closed_form": all(r["ratio_per_member_arrays"] <= TARGET_CLOSED_FORM for r in out["no_limit"]),
+        "closed_form_limits_objects": all(r["ratio_per_member"] <= TARGET_CLOSED_FORM for r in out["no_limit"]),
     }
     return out
 
