@@ -304,6 +304,7 @@ def test_the_benchmark_measures_what_it_says(tmp_path):
     assert out["certified_share"] == 1.0 and out["agree_share"] == 1.0 and 0.15 < out["active_share"] < 0.45
     free = qp_batch.no_limit("xyz", 300, 1)
     assert free["fast_path_share"] == 1.0 and free["max_u_diff_vs_closed_form"] < 1e-12
+    assert free["arrays_bit_identical"] and all(v <= 10.0 for v in free["exact_error_cond_eps"].values())
     growth = qp_batch.snakes((10, 20), 30, 5, 1)
     assert all(r["certified_share"] == 1.0 for r in growth["rows"])
     assert qp_batch.plot(growth, tmp_path / "snakes.png").stat().st_size > 10_000
