@@ -61,11 +61,11 @@ def _leaves_box(p: np.ndarray, mem: Members) -> np.ndarray:
     return ((mem.lb - p).max(axis=0) > tol) | ((p - mem.ub).max(axis=0) > tol)
 
 
-def _target(x, p, face: FaceStack, mem: Members, free) -> np.ndarray:
+def _target(x, p, face: FaceStack, mem: Members) -> np.ndarray:
     """:func:`ftqp.qp.activeset._target` per member: the jump's nearest minimiser while the jump can shrink, else
     the face's least-norm optimum ``p``."""
     r = mem.b - mat_vec(mem.J, x)
-    near = x + np.where(free, face.solve(r), 0.0)
+    near = x + face.solve(r)  # zero on the joints that the face holds
     w_x = np.sqrt(np.einsum("mc,mc->c", r, r))
     w = mat_vec(mem.J, near) - mem.b
     w_near = np.sqrt(np.einsum("mc,mc->c", w, w))
@@ -111,7 +111,9 @@ def hold_violators(mem: Members, x0: np.ndarray, act0: np.ndarray) -> tuple[np.n
     x, act = x0.copy(), act0.astype(np.int8, copy=True)
     rounds = np.zeros(x.shape[1], dtype=int)
     todo = np.arange(x.shape[1])
-    while todo.size:
+    for _ in range(x.shape[0] + 1):  # a round that holds no joint ends a member
+        if not todo.size:
+            break
         sub = mem.take(todo)
         a = take(act, todo)
         free = sub.healthy & (a == 0)
@@ -165,7 +167,7 @@ def solve(mem: Members, x0: np.ndarray, act0: np.ndarray, max_steps: int) -> Out
         L = np.flatnonzero(leave)
         if L.size:
             mem_L, x_L, act_L = mem.take(L), take(x, L), take(act, L)
-            target = _target(x_L, take(p, L), face.take(L), mem_L, take(free, L))
+            target = _target(x_L, take(p, L), face.take(L), mem_L)
             fraction, blocked = _step_into_box(x_L, target, mem_L, act_L)
             x[:, L], act[:, L] = x_L, act_L
             stuck = (blocked >= 0) & (blocked == released[L]) & (fraction <= 0.0)

@@ -316,8 +316,8 @@ def check(mem: Members, face: FaceStack, x: np.ndarray, act: np.ndarray, frozen:
     release1, strong, d, violation1 = _stage1(mem, face, x, act, w, held, frozen)
     release2, undecided, violation2 = _stage2(mem, face, x, act, held, strong, d, frozen)
     first = release1 >= 0
-    release = np.where(first, release1, release2)
     undecided &= ~first
+    release = np.where(first, release1, np.where(undecided, -1, release2))  # the linear program decides those
     certified = (release < 0) & ~undecided
     return Decision(release, certified, undecided, np.where(first, violation1, np.maximum(violation1, violation2)))
 

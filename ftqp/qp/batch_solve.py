@@ -378,8 +378,9 @@ def _solve_one(J, qd, locked, limits, solver):
     return solve(J, qd, locked.tolist(), limits, solver=solver)
 
 
-def _active_codes(active: list) -> np.ndarray:
-    return np.array([-1 if a == "lower" else 1 if a == "upper" else 0 for a in active], dtype=np.int8)
+def _active_codes(active: list) -> list[int]:
+    """-1 / +1 / 0 of :attr:`ftqp.QPResult.active` (``"lower"``, ``"upper"``, ``None``), for a row of ``act``."""
+    return [-1 if a == "lower" else 1 if a == "upper" else 0 for a in active]
 
 
 def _active_within(u, lb, ub, healthy, rtol: float = 1e-9) -> np.ndarray:

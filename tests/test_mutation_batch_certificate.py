@@ -1,0 +1,286 @@
+"""The batched certificate and face solves (ftqp/qp/batch_certificate.py) against independent references.
+
+:func:`check` on a stack that mixes every kind of member and face decides each member as the scalar
+certificate (:mod:`ftqp.qp.multipliers`) decides it alone, and asks for the linear program exactly where the
+scalar code solves one; :class:`FaceStack` on every route (Gram fat and skinny, SVD) equals numpy's SVD
+pseudoinverse; :meth:`Members.of` its definitions. docs/testing.md, "Mutation testing".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftqp.qp import activeset, multipliers
+from ftqp.qp.batch_certificate import FaceStack, Members, check
+from ftqp.qp.scaling import Scaling
+
+EPS = np.finfo(float).eps
+
+
+def _problem(rng, kind: str, m: int, n: int):
+    J = rng.standard_normal((m, n))
+    if kind == "rank_deficient":
+        J = np.outer(rng.standard_normal(m), rng.standard_normal(n))
+    if kind == "duplicate":
+        J[:, -1] = J[:, 0]
+    if kind == "tiny_column":  # zero up to rounding: zero on every face
+        J[:, -1] = 1e-17 * rng.standard_normal(m)
+    centre, width = rng.uniform(-0.3, 0.3, n), rng.uniform(0.05, 0.6, n)
+    lb, ub = centre - width, centre + width
+    if kind == "pinned":
+        lb[0] = ub[0] = centre[0]
+    b = rng.standard_normal(m) * np.linalg.norm(J) * 0.5
+    if kind == "reachable":  # zero jump: stage 2 decides every face
+        b = J @ rng.uniform(lb, ub)
+    if kind == "corner":  # zero jump at a point with more joints at bounds than n - m: nu may be free
+        u = rng.uniform(lb, ub)
+        u[: m + 1] = np.where(rng.integers(0, 2, m + 1), ub[: m + 1], lb[: m + 1])
+        b = J @ u
+    s = Scaling.of(J, b, lb, ub)
+    return (*s.problem(J, b, lb, ub), s.norms)
+
+
+KINDS = ("random", "rank_deficient", "duplicate", "tiny_column", "pinned", "reachable", "corner")
+
+
+def _scalar(pr, act, frozen, calls):
+    """The scalar certificate on the face of ``act``: ``(x, release, violation, lp)`` (lp: the linear program was
+    asked), or None if the face's optimum leaves the box."""
+    p, face = pr.face(act)
+    if activeset._leaves_box(p, pr):
+        return None
+    x = np.minimum(np.maximum(p, pr.lb), pr.ub)
+    held = act != 0
+    w = pr.J.dot(x) - pr.b
+    before = calls[0]
+    release, _, strong, P, d, violation = multipliers.stage1(pr, x, act, w, face, held, frozen)
+    if release is None:
+        release, _, _, violation2 = multipliers.stage2(pr, x, act, held, face, strong, P, d, frozen)
+        violation = violation2 if release is not None else max(violation, violation2)
+    return x, release, violation, calls[0] > before
+
+
+def _faces(rng, lb, ub, count):
+    n = lb.shape[0]
+    for _ in range(count):
+        pick = rng.integers(-1, 2, n)
+        act = np.where((pick < 0) & np.isfinite(lb), -1, np.where((pick > 0) & np.isfinite(ub), 1, 0))
+        yield act.astype(np.int8)
+
+
+@pytest.mark.parametrize(("seed", "m", "n"), [(1, 2, 4), (2, 3, 5), (3, 1, 3)])
+def test_a_mixed_stack_is_decided_member_by_member_as_the_scalar_certificate(monkeypatch, seed, m, n):
+    calls = [0]
+    original = multipliers.sign_feasible_shift
+
+    def counted(*args):
+        calls[0] += 1
+        return original(*args)
+
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", counted)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(60):
+        J, b, lb, ub, norms = _problem(rng, KINDS[i % len(KINDS)], m, n)
+        pr = activeset._Problem(J, b, lb, ub, 0.0, norms)
+        optimum = activeset.solve(J, b, lb, ub, np.zeros(n, dtype=np.int8), norms=norms)
+        for k, act in enumerate([optimum.active, *_faces(rng, lb, ub, 4)]):
+            frozen = np.zeros(n, dtype=bool)
+            if k == 1:  # a frozen held joint: its multiplier is ignored
+                frozen[np.flatnonzero(act)[:1]] = True
+            found = _scalar(pr, act, frozen, calls)
+            if found is not None:
+                rows.append((J, b, lb, ub, norms, act, frozen, *found))
+    C = len(rows)
+    stack = [np.stack([r[k] for r in rows], axis=-1) for k in range(4)]
+    norms = np.array([r[4] for r in rows]).T
+    mem = Members.of(*stack, np.ones((n, C), dtype=bool), norms[0], norms[1])
+    act = np.stack([r[5] for r in rows], axis=-1)
+    frozen = np.stack([r[6] for r in rows], axis=-1)
+    x = np.stack([r[7] for r in rows], axis=-1)
+    face = FaceStack(mem.J, (act == 0) & ~mem.negligible, mem.scale)
+    decision = check(mem, face, x, act, frozen)
+    counts = {"certified": 0, "release": 0, "lp": 0, "frozen": 0}
+    for i, (*_, release, violation, lp) in enumerate(rows):
+        assert decision.undecided[i] == lp, i
+        if lp:
+            counts["lp"] += 1
+            assert not decision.certified[i] and decision.release[i] == -1
+            continue
+        assert decision.certified[i] == (release is None), i
+        if release is None:
+            counts["certified"] += 1
+            assert decision.release[i] == -1
+            assert decision.violation[i] <= 1.0
+            np.testing.assert_allclose(decision.violation[i], violation, rtol=1e-6, atol=1e-12)
+        else:
+            counts["release"] += 1
+            assert act[decision.release[i], i] != 0 and not frozen[decision.release[i], i]
+            np.testing.assert_allclose(decision.violation[i], violation, rtol=1e-6 if violation < 1e6 else 1e-2)
+            counts["frozen"] += frozen[:, i].any()
+    assert counts["certified"] >= 50 and counts["release"] >= 50 and counts["frozen"] >= 10, counts
+
+
+def test_undecided_exactly_where_the_scalar_certificate_needs_its_linear_program(monkeypatch):
+    """Degenerate corners (``J_F`` leaves ``nu`` free): the batch hands over exactly the faces on which the
+    scalar certificate asks its linear program for a sign-feasible shift."""
+    asked = []
+    original = multipliers.sign_feasible_shift
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", lambda *a: (asked.append(1), original(*a))[1])
+    rng = np.random.default_rng(7)
+    m, n = 2, 4
+    rows = []
+    for _ in range(150):
+        J, b, lb, ub, norms = _problem(rng, "corner", m, n)
+        pr = activeset._Problem(J, b, lb, ub, 0.0, norms)
+        for act in _faces(rng, lb, ub, 6):
+            calls = [len(asked)]
+            found = _scalar(pr, act, np.zeros(n, dtype=bool), [0])
+            if found is not None:
+                rows.append((J, b, lb, ub, norms, act, found[0], found[1], len(asked) > calls[0]))
+    C = len(rows)
+    stack = [np.stack([r[k] for r in rows], axis=-1) for k in range(4)]
+    norms = np.array([r[4] for r in rows]).T
+    mem = Members.of(*stack, np.ones((n, C), dtype=bool), norms[0], norms[1])
+    act = np.stack([r[5] for r in rows], axis=-1)
+    x = np.stack([r[6] for r in rows], axis=-1)
+    decision = check(mem, FaceStack(mem.J, act == 0, mem.scale), x, act, np.zeros((n, C), dtype=bool))
+    lp = np.array([r[8] for r in rows])
+    np.testing.assert_array_equal(decision.undecided, lp)
+    assert 5 <= lp.sum() <= C - 50
+    scalar_release = np.array([-1 if r[7] is None else r[7] for r in rows])
+    decided = ~lp
+    np.testing.assert_array_equal(decision.certified[decided], scalar_release[decided] < 0)
+
+
+# ---------------------------------------------------------------- Members
+
+
+def test_members_of_as_defined():
+    rng = np.random.default_rng(3)
+    m, n, C = 3, 5, 4
+    J = rng.standard_normal((m, n, C))
+    healthy = np.ones((n, C), dtype=bool)
+    healthy[0, 1] = healthy[1, 2] = healthy[2, 2] = False
+    healthy[:, 3] = [True, True, False, False, False]
+    J *= healthy
+    scale = np.sqrt(np.einsum("mnc,mnc->c", J, J))
+    h = healthy.sum(axis=0)
+    rank_tol = np.maximum(m, h) * EPS * scale
+    # Columns just below and just above the rank tolerance.
+    J[:, 4, 0] *= 0.99 * rank_tol[0] / np.linalg.norm(J[:, 4, 0])
+    J[:, 4, 1] *= 1.01 * rank_tol[1] / np.linalg.norm(J[:, 4, 1])
+    lb, ub = -np.ones((n, C)), np.ones((n, C))
+    lb[3] = ub[3] = 0.25  # pinned where healthy
+    b = rng.standard_normal((m, C))
+    mem = Members.of(J, b, lb, ub, healthy, scale, np.linalg.norm(b, axis=0))
+    np.testing.assert_array_equal(mem.rank_tol, rank_tol)
+    np.testing.assert_array_equal(mem.noise, 64 * np.maximum(m, h) * EPS)
+    np.testing.assert_array_equal(mem.pinned, healthy & (np.arange(n) == 3)[:, None])
+    want = np.zeros((n, C), dtype=bool)
+    want[4, 0] = True
+    np.testing.assert_array_equal(mem.negligible, want)
+    part = mem.take(np.array([2, 0]))
+    for name in ("J", "b", "lb", "ub", "healthy", "scale", "b_norm", "rank_tol", "noise", "pinned", "negligible"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(mem, name)[..., [2, 0]], err_msg=name)
+
+
+# ---------------------------------------------------------------- FaceStack
+
+
+def _pinv(A, m, k, scale):
+    """numpy's SVD pseudoinverse with ftqp's rank threshold ``max(m, k) eps max(sigma_max, scale)``."""
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    if s.size == 0:
+        return np.zeros(A.shape[::-1]), 0
+    keep = s > max(m, k) * EPS * max(s[0], scale)
+    return (Vt[keep].T / s[keep]) @ U[:, keep].T, int(keep.sum())
+
+
+def _faces_of_every_route(seed: int, m: int, n: int, C: int):
+    rng = np.random.default_rng(seed)
+    J = rng.standard_normal((m, n, C))
+    free = rng.uniform(size=(n, C)) < rng.uniform(0.1, 1.0, C)
+    free[:, :4] = free[:, 8:16] = True  # fat, full
+    free[:, 4:8] = np.arange(n)[:, None] < np.arange(4)[None, :]  # k = 0..3 < m: skinny
+    for c in range(8, 12):  # rank-deficient fat faces: the SVD
+        J[:, :, c] = np.outer(rng.standard_normal(m), rng.standard_normal(n))
+    for c in range(12, 16):  # cond about 1e6: the Gram matrix fails the test
+        U, _, Vt = np.linalg.svd(J[:, :, c], full_matrices=False)
+        J[:, :, c] = (U * np.logspace(0, -6, m)) @ Vt
+    J[:, 0, 16:20] = J[:, 1, 16:20]  # duplicate columns on skinny faces: singular G
+    free[:, 16:20] = np.arange(n)[:, None] < 2
+    scale = np.sqrt(np.einsum("mnc,mnc->c", J, J))
+    return J, free, scale
+
+
+@pytest.mark.parametrize(("m", "n"), [(3, 6), (2, 5), (4, 4)])
+def test_face_stack_is_numpys_pseudoinverse_on_every_route(m, n):
+    C = 60
+    J, free, scale = _faces_of_every_route(m + n, m, n, C)
+    face = FaceStack(J, free, scale)
+    rng = np.random.default_rng(m)
+    r, v = rng.standard_normal((m, C)), rng.standard_normal((n, C))
+    routes = set()
+    for c in range(C):
+        F = free[:, c]
+        k = int(F.sum())
+        pinv_F, rank = _pinv(J[:, F, c], m, k, scale[c])
+        pinv = np.zeros((n, m))
+        pinv[F] = pinv_F
+        size = 1.0 + np.abs(pinv).max()
+        np.testing.assert_allclose(face.pinv_t[:, :, c], pinv.T, rtol=0, atol=1e-9 * size, err_msg=str(c))
+        assert face.rank[c] == rank, c
+        assert face.full_row_rank[c] == (rank == m), c
+        if c < 8 or 8 <= c < 20:  # well-conditioned faces take a Gram route, singular or cond-1e6 ones the SVD
+            assert face.svd[c] == (c >= 8), c
+        routes.add("svd" if face.svd[c] else "none" if k == 0 else "fat" if k >= m else "skinny")
+        P = pinv @ J[:, :, c]
+        np.testing.assert_allclose(face.solve(r)[:, c], pinv @ r[:, c], rtol=0, atol=1e-9 * size * 4)
+        np.testing.assert_allclose(face.dual(v)[:, c], pinv.T @ v[:, c], rtol=0, atol=1e-9 * size * 4)
+        np.testing.assert_allclose(face.compensation_t(J, v)[:, c], P.T @ v[:, c], rtol=0, atol=1e-8 * size ** 2)
+        d = np.linalg.norm(J[:, :, c] - J[:, :, c] * F @ P, axis=0) if rank < m else np.zeros(n)
+        np.testing.assert_allclose(face.residual_norms(J)[:, c], d, rtol=0, atol=1e-9 * size)
+        # Rounding of P at cond 1e6: eps cond^2.
+        np.testing.assert_allclose(face.compensation_norms(J)[:, c], np.sqrt(1.0 + (P**2).sum(axis=0)),
+                                   rtol=1e-4 if 12 <= c < 16 else 1e-9, err_msg=str(c))
+    assert routes == {"svd", "none", "fat", "skinny"}
+    part = face.take(np.array([5, 9, 1]))
+    for name in ("Jz", "pinv_t"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(face, name)[:, :, [5, 9, 1]])
+    for name in ("rank", "full_row_rank", "svd"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(face, name)[[5, 9, 1]])
+
+
+def test_solve_refines_an_ill_conditioned_face():
+    """At cond 3e11 (SVD route), a large ``r`` nearly in the face's range: the refined solve leaves the residual
+    of numpy's least squares (1e-5), not the explicit pseudoinverse's rounding times cond (about 1)."""
+    rng = np.random.default_rng(5)
+    m, n, C = 4, 3, 6
+    J = rng.standard_normal((m, n, C))
+    for c in range(C):
+        U, _, Vt = np.linalg.svd(J[:, :, c], full_matrices=False)
+        J[:, :, c] = (U * np.logspace(0, -11.5, n)) @ Vt
+    face = FaceStack(J, np.ones((n, C), dtype=bool), np.sqrt(np.einsum("mnc,mnc->c", J, J)))
+    assert face.svd.all()
+    r = np.einsum("mnc,nc->mc", J, rng.standard_normal((n, C)) * 1e6) + 1e-4 * rng.standard_normal((m, C))
+    u = face.solve(r)
+    for c in range(C):
+        best = np.linalg.lstsq(J[:, :, c], r[:, c], rcond=None)[0]
+        assert np.linalg.norm(J[:, :, c] @ u[:, c] - r[:, c]) <= 1.01 * np.linalg.norm(J[:, :, c] @ best - r[:, c])
+
+
+def test_compensation_norms_in_blocks_of_members():
+    """Long arms: ``P`` (n x n per member) is formed a block of members at a time; every block is right."""
+    rng = np.random.default_rng(8)
+    m, n, C = 2, 300, 100  # blocks of 4e6 // n^2 = 44 members: three blocks, the last one short
+    J = rng.standard_normal((m, n, C))
+    free = rng.uniform(size=(n, C)) < 0.5
+    face = FaceStack(J, free, np.sqrt(np.einsum("mnc,mnc->c", J, J)))
+    got = face.compensation_norms(J)
+    for c in (0, 43, 44, 87, 88, 99):
+        pinv = np.zeros((n, m))
+        pinv[free[:, c]] = np.linalg.pinv(J[:, free[:, c], c])
+        P = pinv @ J[:, :, c]
+        np.testing.assert_allclose(got[:, c], np.sqrt(1.0 + (P**2).sum(axis=0)), rtol=1e-9, err_msg=str(c))

@@ -1,0 +1,139 @@
+"""ftqp.solve_batch (ftqp/qp/batch_solve.py): every field of every member against ftqp.solve on it alone.
+
+The paths of the call are each taken on purpose: single faults (only the healthy columns go into the
+active-set method), mixed numbers of faults, limits given as one ``Limits``, as a list of ``Limits`` of the
+right size, and as a list with ``None`` and other sizes; the batch alone (``fallback=False``) and its
+bounds rule (``_active_within`` against :meth:`ftqp.QPProblem.active` written out). docs/testing.md,
+"Mutation testing".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ftqp
+from ftqp import MemberStatus
+from ftqp.qp import batch_solve
+
+
+def _stack(seed: int, B: int, m: int, n: int, faults):
+    rng = np.random.default_rng(seed)
+    J = rng.standard_normal((B, m, n))
+    qd = rng.uniform(-1.0, 1.0, (B, n))
+    mask = np.zeros((B, n), dtype=bool)
+    for i in range(B):
+        mask[i, rng.choice(n, size=faults[i % len(faults)], replace=False)] = True
+    return rng, J, qd, mask
+
+
+def _limits_cutting_the_closed_form(rng, J, qd, mask, share=0.8):
+    """Per-member ``dqd_max`` below the closed form's largest correction on ``share`` of the members."""
+    u = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1)
+    factor = np.where(rng.random(len(u)) < share, rng.uniform(0.3, 0.9, len(u)), 1.5)
+    return [ftqp.Limits(dqd_max=np.full(J.shape[2], f * max(v, 1e-3))) for f, v in zip(factor, u, strict=True)]
+
+
+def _codes(active):
+    return np.array([-1 if a == "lower" else 1 if a == "upper" else 0 for a in active])
+
+
+def _assert_as_solve(res, J, qd, mask, limits):
+    for i in range(len(res)):
+        lim = limits[i] if isinstance(limits, list) else limits
+        one = ftqp.solve(J[i], qd[i], np.flatnonzero(mask[i]).tolist(), lim)
+        assert res.status[i] is MemberStatus.OPTIMAL, i
+        size = 1e-9 * (1.0 + np.abs(one.u).max())
+        np.testing.assert_allclose(res.u[i], one.u, rtol=0, atol=size, err_msg=str(i))
+        np.testing.assert_array_equal(res.u[i][mask[i]], 0.0)
+        np.testing.assert_array_equal(res.active[i], _codes(one.active), err_msg=str(i))
+        np.testing.assert_allclose(res.jump[i], one.jump, rtol=0, atol=size * (1 + np.abs(J[i]).sum()))
+        np.testing.assert_allclose(res.jump_norm[i], np.linalg.norm(res.jump[i]), rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(res.lost_contribution[i], J[i][:, mask[i]] @ qd[i][mask[i]], rtol=1e-12,
+                                   atol=1e-15)
+        np.testing.assert_allclose(res.qd_after[i], np.where(mask[i], 0.0, qd[i] + res.u[i]), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize(("faults", "label"), [((1,), "single faults"), ((1, 2, 3), "mixed")])
+def test_every_field_of_every_member_as_solve(faults, label):
+    rng, J, qd, mask = _stack(3, 40, 3, 6, faults)
+    limits = _limits_cutting_the_closed_form(rng, J, qd, mask)
+    res = ftqp.solve_batch(J, qd, mask, limits)
+    _assert_as_solve(res, J, qd, mask, limits)
+    assert 20 <= (~res.fast_path).sum() <= 38, label
+    assert (res.iterations[~res.fast_path] > 0).sum() >= 10 and (res.iterations[res.fast_path] == 0).all()
+    assert not res.fell_back.any()
+    assert (np.abs(res.active).sum(axis=1)[~res.fast_path] > 0).all()
+
+
+def test_limits_lists_with_none_and_other_sizes_and_one_shared_limits():
+    rng, J, qd, mask = _stack(4, 24, 2, 5, (1, 2))
+    per_member = _limits_cutting_the_closed_form(rng, J, qd, mask)
+    lists = [
+        [None if i % 3 == 0 else lim for i, lim in enumerate(per_member)],
+        # Scalar limits, of no size until Limits.for_joints sizes them.
+        [ftqp.Limits(dqd_max=float(lim.dqd_max[0])) for lim in per_member],
+    ]
+    for limits in lists:
+        res = ftqp.solve_batch(J, qd, mask, limits)
+        _assert_as_solve(res, J, qd, mask, [lim.for_joints(5) if lim is not None else None for lim in limits])
+        assert (~res.fast_path).sum() >= 10
+    shared = ftqp.Limits(dqd_max=np.full(5, 0.3), qd_min=np.full(5, -1.1), qd_max=np.full(5, 1.1))
+    res = ftqp.solve_batch(J, qd, mask, shared)
+    _assert_as_solve(res, J, qd, mask, shared)
+    assert 5 <= (~res.fast_path).sum() <= 23
+
+
+def test_the_batch_alone_keeps_its_last_feasible_iterate():
+    """``fallback=False``, no step allowed: members the start does not certify stay ``UNCERTIFIED`` with a feasible
+    iterate whose jump, norm and velocities are its own; the others are as ``ftqp.solve``."""
+    rng, J, qd, mask = _stack(5, 40, 2, 6, (1, 2))
+    limits = _limits_cutting_the_closed_form(rng, J, qd, mask, share=1.0)
+    res = ftqp.solve_batch(J, qd, mask, limits, max_steps=0, fallback=False)
+    open_ = res.status == MemberStatus.UNCERTIFIED
+    assert 3 <= open_.sum() <= 37 and not res.fell_back.any()
+    for i in np.flatnonzero(open_):
+        lb, ub = -limits[i].dqd_max, limits[i].dqd_max
+        assert np.all((res.u[i] >= lb - 1e-12) & (res.u[i] <= ub + 1e-12)), i
+        np.testing.assert_allclose(res.jump[i], J[i] @ res.u[i] - res.lost_contribution[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.jump_norm[i], np.linalg.norm(res.jump[i]), rtol=1e-12)
+        np.testing.assert_allclose(res.qd_after[i], np.where(mask[i], 0.0, qd[i] + res.u[i]), rtol=0, atol=1e-15)
+        one = ftqp.solve(J[i], qd[i], np.flatnonzero(mask[i]).tolist(), limits[i])
+        assert res.jump_norm[i] >= one.jump_norm - 1e-12
+    done = ~open_
+    sub = np.flatnonzero(done)
+    _assert_as_solve(_take(res, sub), J[sub], qd[sub], mask[sub], [limits[i] for i in sub])
+    full = ftqp.solve_batch(J, qd, mask, limits, max_steps=0)  # with the fallback: ftqp.solve answers them
+    np.testing.assert_array_equal(full.fell_back, open_)
+    _assert_as_solve(full, J, qd, mask, limits)
+
+
+def _take(res, idx):
+    return batch_solve.BatchQPResult(**{k: (getattr(res, k)[idx] if isinstance(getattr(res, k), np.ndarray)
+                                            else getattr(res, k)) for k in res.__dataclass_fields__})
+
+
+def test_active_within_is_qpproblem_active_written_out():
+    """-1 / +1 where ``u`` is within ``1e-9 (1 + min(|bound|, 1e300))`` of a bound, 0 elsewhere and on locked
+    joints (``QPProblem.active``: a joint within both of a point interval's bounds counts 0)."""
+    lb = np.array([[-1.0, -1.0, -np.inf, -1e305, -2.0, 0.5, -1.0, -1.0]])
+    ub = np.array([[1.0, 1.0, np.inf, 1e305, 2.0, 0.5, 1.0, 1.0]])
+    healthy = np.array([[True] * 7 + [False]])
+    tol = 1e-9 * (1.0 + np.minimum(np.abs(np.concatenate([lb, ub])), 1e300))
+    cases = [
+        (-1.0 + 0.9 * tol[0, 0], 1.0 - 0.9 * tol[1, 1], 0.0, -1e305 + 0.9e-9 * 1e300, 2.0 - 1.1 * tol[1, 4], 0.5,
+         1.0, 1.0),
+        (-1.0 + 1.1 * tol[0, 0], 1.0 - 1.1 * tol[1, 1], 1e300, 1e305 - 0.9e-9 * 1e300, -2.0 + 0.9 * tol[0, 4], 0.5,
+         -1.0, -1.0),
+    ]
+    u = np.array(cases, dtype=float)
+    got = batch_solve._active_within(u, np.repeat(lb, 2, 0), np.repeat(ub, 2, 0), np.repeat(healthy, 2, 0))
+    want = np.zeros_like(got)
+    for r in range(2):
+        for k in range(7):
+            t_lo = 1e-9 * (1.0 + min(abs(lb[0, k]), 1e300))
+            t_hi = 1e-9 * (1.0 + min(abs(ub[0, k]), 1e300))
+            want[r, k] = int(u[r, k] >= ub[0, k] - t_hi) - int(u[r, k] <= lb[0, k] + t_lo)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got, [[-1, 1, 0, -1, 0, 0, 1, 0], [0, 0, 0, 1, -1, 0, -1, 0]])
+    assert got.dtype == np.int8
