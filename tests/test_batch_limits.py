@@ -175,3 +175,38 @@ def test_bad_limit_arrays_raise_typed_errors_naming_members_and_joints():
         ftqp.solve_batch(J, np.zeros((B, N)), mask, BatchLimits(dqd_max=good[1:]))
     with pytest.raises(LimitsError, match="6 joints"):
         ftqp.solve_batch(J, np.zeros((B, N)), mask, BatchLimits(dqd_max=good[:, 1:]))
+
+
+def test_the_batch_bounds_are_each_members_resolve_bit_for_bit():
+    """solve_batch's bounds, in blocks of members across their edges: per member, Limits.resolve's on the healthy
+    joints (conflicts settled by priority), 0 on the locked ones; for BatchLimits, Limits objects, one shared
+    Limits and none."""
+    from ftqp.qp import batch_solve
+    from ftqp.qp.batch_linalg import BLOCK
+
+    rng = np.random.default_rng(11)
+    B = BLOCK + 37
+    opts = random_options(rng, B)
+    qd = rng.uniform(-0.8, 0.8, (B, N))
+    opts["qd_prev"] = qd + rng.uniform(-0.05, 0.05, (B, N))
+    opts["qd_max"] = np.where(np.arange(B)[:, None] % 5 == 0, np.abs(qd) / 4, np.broadcast_to(opts["qd_max"], (B, N)))
+    opts["qd_min"] = np.minimum(opts["qd_min"], -opts["qd_max"])
+    mask = rng.random((B, N)) < 0.3
+    mask[:, 0] &= mask[:, 1:].sum(axis=1) < N - 1  # a healthy joint left
+    arrays = BatchLimits(**opts)
+    objects = [arrays.member(i) for i in range(B)]
+    shared = Limits(qd_max=np.linspace(0.2, 1.0, N), dqd_max=0.3)
+    for given, one in ((arrays, objects), (objects, objects), (shared, [shared] * B), (None, [None] * B)):
+        limits, data = batch_solve._limits_list(given, B, N)
+        lb, ub, infeasible, conflicts = batch_solve._bounds(limits, data, qd, mask)
+        assert not infeasible
+        for i in range(B):
+            healthy = np.flatnonzero(~mask[i])
+            if one[i] is None:
+                want_lb, want_ub, found = np.full(healthy.size, -np.inf), np.full(healthy.size, np.inf), ()
+            else:
+                want_lb, want_ub, found = one[i].resolve(qd[i], healthy.tolist())
+            assert (bits(lb[i, healthy]) == bits(want_lb)).all() and (bits(ub[i, healthy]) == bits(want_ub)).all()
+            assert (lb[i, mask[i]] == 0).all() and (ub[i, mask[i]] == 0).all()
+            assert conflicts.get(i, ()) == found
+        assert conflicts or given is None or given is shared  # the random limits conflict on some members

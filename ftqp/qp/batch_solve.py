@@ -38,6 +38,7 @@ from ..limits import Limits
 from . import activeset, batch_activeset, batch_closed_form
 from .batch_certificate import Members, take
 from .batch_closed_form import scalings as _scalings
+from .batch_linalg import BLOCK
 from .result import Status
 
 
@@ -201,22 +202,33 @@ def _bounds(limits, data, qd: np.ndarray, mask: np.ndarray):
     dqd_max)``; only members where that interval is empty go through ``resolve`` (priorities, errors).
     """
     B, n = qd.shape
+    lb, ub = np.empty((B, n)), np.empty((B, n))
+    conflicting = np.zeros(B, dtype=bool)
+    shared = limits is None or isinstance(limits, Limits)
     if limits is None:
-        lb, ub = np.full((B, n), -np.inf), np.full((B, n), np.inf)
+        lo, hi, dq = np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf)
+    elif shared:
+        lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
     else:
-        if isinstance(limits, Limits):
-            lo, hi, dq = limits.after_min, limits.after_max, limits.dqd_max
-        else:
-            lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
-        lb = np.subtract(lo, qd)
-        np.maximum(lb, np.negative(dq), out=lb)
-        ub = np.subtract(hi, qd)
-        np.minimum(ub, dq, out=ub)
-    np.copyto(lb, 0.0, where=mask)
-    np.copyto(ub, 0.0, where=mask)
+        lo, hi, dq = data[:, 0], data[:, 1], data[:, 2]
+    neg = np.negative(dq) if shared else np.empty((min(B, BLOCK), n))
+    # In blocks of members: the temporaries stay in cache, where whole-stack ones would cost a pass over memory each.
+    for start in range(0, B, BLOCK):
+        k = slice(start, start + BLOCK)
+        low, up, locked = lb[k], ub[k], mask[k]
+        lo_k, hi_k, dq_k = (lo, hi, dq) if shared else (lo[k], hi[k], dq[k])
+        neg_k = neg if shared else np.negative(dq_k, out=neg[:low.shape[0]])
+        np.subtract(lo_k, qd[k], out=low)
+        np.maximum(low, neg_k, out=low)
+        np.subtract(hi_k, qd[k], out=up)
+        np.minimum(up, dq_k, out=up)
+        np.copyto(low, 0.0, where=locked)
+        np.copyto(up, 0.0, where=locked)
+        empty = low > up
+        if empty.any():
+            conflicting[k] = empty.any(axis=1)
     infeasible, conflicts = {}, {}
-    empty = lb > ub
-    for i in np.flatnonzero(empty.any(axis=1)).tolist() if empty.any() else ():
+    for i in np.flatnonzero(conflicting).tolist():
         lim = limits if isinstance(limits, Limits) else limits[i]
         healthy = np.flatnonzero(~mask[i])
         try:
