@@ -26,7 +26,7 @@ Timings are medians of calls taken in turns (A, B, A, B, ...). Targets (issue 14
 answers/s and 20x the loop; within 3x of ``closed_form_batch`` with no limit active (per-member limits given as
 one ``BatchLimits``; ``closed_form_limits_objects`` says the same of ``B`` ``Limits`` objects).
 
-Run: ``python -m benchmarks.qp_batch`` (about 2 minutes on a quiet machine; ``--quick`` in under one) writes
+Run: ``python -m benchmarks.qp_batch`` (about 12 s on a quiet machine, a minute under heavy load) writes
 ``benchmarks/results/qp_batch.json`` and ``benchmarks/results/qp_batch_snakes.png``.
 """
 
@@ -308,7 +308,7 @@ def _pair(exact: dict) -> str:
 def run(quick: bool = False) -> dict:
     B, loop_n, repeats = (4000, 100, 3) if quick else (20000, 400, 5)
     out = {"panda": [panda(rows, B, loop_n, repeats) for rows in ("xyz", "full")],
-           "no_limit": [no_limit(rows, B, repeats) for rows in ("xyz", "full")],
+           "no_limit": [no_limit(rows, B, 3 * repeats) for rows in ("xyz", "full")],  # short calls: more turns
            "snakes": snakes(SNAKES[:4] if quick else SNAKES, 100 if quick else 300, 10 if quick else 30,
                             1 if quick else 3)}
     out["targets"] = {
