@@ -6,6 +6,7 @@ References are numpy's and scipy's own decompositions and the formulas of the do
 from __future__ import annotations
 
 import importlib
+import warnings
 
 import numpy as np
 import pytest
@@ -145,3 +146,16 @@ def test_joint_contributions_are_shares_of_the_end_effector_velocity():
     with pytest.raises(InputError) as info:
         ftqp.joint_contributions(J, np.zeros(5))
     assert str(info.value) == "the end effector is at rest (J qd = 0): contributions are undefined"
+
+
+def test_products_beyond_the_range_are_quietly_inf():
+    """``J qd`` of the healthy joints overflows (unused by ``compensate``): the answer is numpy's pinv, no warning."""
+    J = np.array([[1e10, 2e10, 3e10], [1.0, -2e10, 5e9]])
+    qd = np.array([1e300, 1e299, 0.5])
+    ref = np.linalg.pinv(J[:, :2]) @ (J[:, 2] * qd[2])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for method in ("pinv", "qr"):
+            res = ftqp.closed_form(J, qd, [2], method=method)
+            np.testing.assert_allclose(res.u[:2], ref, rtol=1e-12, atol=0)
+            np.testing.assert_array_equal(res.qd_after[:2], qd[:2] + res.u[:2])

@@ -353,3 +353,32 @@ def test_fault_input_errors_name_the_argument():
         fault.check_inputs(J, [0.1, np.nan, 0.3, 0.4], [0])
     with pytest.raises(ShapeError, match=re.escape("fault set size must be in 1..3 for 4 joints, got 4")):
         list(fault.fault_sets(4, size=4))
+
+
+# ---------------------------------------------------------------- Limits.bounds and from_arm: their checks
+
+
+def test_bounds_checks_qd_against_the_limits_size_by_name():
+    lim = ftqp.Limits(dqd_max=np.arange(1.0, 6.0))
+    with pytest.raises(ShapeError) as info:
+        lim.bounds(np.ones(4))
+    assert str(info.value) == "qd must have length 5, got 4"
+    with pytest.raises(ShapeError) as info:
+        lim.bounds(np.ones((5, 1)))
+    assert str(info.value) == "qd must be 1-D, got shape (5, 1)"
+
+
+def test_bounds_of_every_joint_healthy_is_the_default():
+    lim = ftqp.Limits(qd_min=-np.arange(1.0, 6.0), qd_max=np.arange(1.0, 6.0))
+    qd = np.array([0.5, -0.5, 1.0, 0.0, 2.0])
+    for healthy in ([0, 1, 2, 3, 4], np.arange(5), (4, 3, 2, 1, 0)):
+        lb, ub = lim.bounds(qd, healthy)
+        order = [int(k) for k in healthy]
+        np.testing.assert_array_equal(lb, (-np.arange(1.0, 6.0) - qd)[order])
+        np.testing.assert_array_equal(ub, (np.arange(1.0, 6.0) - qd)[order])
+
+
+def test_from_arm_names_what_it_got():
+    with pytest.raises(LimitsError) as info:
+        ftqp.Limits.from_arm("panda", q=np.zeros(7), dt=0.01)
+    assert str(info.value) == "arm must be an arm with stored limits (ftqp.models), got 'panda'"

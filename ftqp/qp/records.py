@@ -85,7 +85,6 @@ class Run:
                 problem=problem, solver=self.backend.name, status=status, solution=out,
             )
         return None, elapsed
-        return out, elapsed
 
     # Physical units from normalised ones (exact: powers of two).
     def u(self, u_n: np.ndarray) -> np.ndarray:
