@@ -75,9 +75,19 @@ def test_the_result_is_the_faults_arithmetic(locked, solver):
     assert res.answered_by == (name if solver != "failing" else "ftqp")
     assert res.build_time == prob.build_time
     assert 0.0 < res.solve_time <= wall
-    assert isinstance(res.stages, tuple) and isinstance(res.attempts, tuple)
+    assert isinstance(res.stages, tuple) and isinstance(res.attempts, tuple) and res.polished
+    if solver == "scripted":  # solve_problem's defaults: quiet, no time limit, no warm start
+        assert [(c["verbose"], c["time_limit"], c["initvals"]) for c in backend.calls] == [(False, None, None)]
     assert [s.name for s in res.stages] == ["stage1", "stage2"]
     assert res.attempts[-1] == ftqp.qp.result.Attempt("ftqp" if solver == "failing" else name, "certified")
+
+
+def test_solve_problem_takes_the_fast_path_by_default():
+    J, qd, locked, _ = _fault(1)
+    H, J_H, b = _split(J, qd, locked)
+    res = ftqp.solve_problem(ftqp.build(J, qd, locked))
+    assert res.fast_path and res.answered_by == "closed form" and res.solver == "daqp"
+    np.testing.assert_allclose(res.u[H], np.linalg.lstsq(J_H, b, rcond=None)[0], rtol=0, atol=1e-12 * VEL)
 
 
 def test_a_stages_solve_time_is_its_backend_call():

@@ -136,11 +136,8 @@ def _stage1_arrays(run: Run, out, point: activeset.Certified | None, u_n) -> tup
     z_box = None
     if point is not None:
         factor = run.scaling.jacobian * run.scaling.jacobian * run.scaling.velocity
-        if factor < 1e300:
+        with np.errstate(over="ignore", invalid="ignore"):  # beyond the float range for a Jacobian of 1e155
             z_box = point.z1 * factor
-        else:
-            with np.errstate(over="ignore", invalid="ignore"):  # beyond the float range (a Jacobian of 1e155)
-                z_box = point.z1 * factor
     return x_solver, x, x[h:] if point is not None else None, z_box
 
 
