@@ -159,3 +159,22 @@ def test_products_beyond_the_range_are_quietly_inf():
             res = ftqp.closed_form(J, qd, [2], method=method)
             np.testing.assert_allclose(res.u[:2], ref, rtol=1e-12, atol=0)
             np.testing.assert_array_equal(res.qd_after[:2], qd[:2] + res.u[:2])
+
+
+@pytest.mark.parametrize("method", ["pinv", "qr"])
+def test_a_jacobian_near_overflow_keeps_the_callers_rtol(method):
+    """Scaled back into the range, the rank is still decided by the ``rtol`` given."""
+    rng = np.random.default_rng(12)
+    U, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    A = U[:, :2] @ np.diag([1.0, 1e-3]) @ V[:, :2].T  # 3 x 3 of rank 2, sigma_2 / sigma_1 = 1e-3
+    J = np.hstack([A, [[0.5], [-0.25], [0.125]]])
+    qd = np.array([0.0, 0.0, 0.0, 0.5])
+    b = J[:, 3] * qd[3]
+    for rtol in (1e-2, 1e-5):
+        res = ftqp.closed_form(J * 2.0**1020, qd, [3], method=method, rtol=rtol)
+        assert res.rank == (1 if rtol == 1e-2 else 2)
+        # The answer at scale 1 (to rounding: LAPACK scales by its own rules), and for the SVD numpy's truncated pinv.
+        np.testing.assert_allclose(res.u, ftqp.closed_form(J, qd, [3], method=method, rtol=rtol).u, rtol=1e-9)
+        if method == "pinv":
+            np.testing.assert_allclose(res.u[:3], np.linalg.pinv(A, rcond=rtol) @ b, rtol=1e-9, atol=1e-12)
