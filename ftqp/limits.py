@@ -228,7 +228,7 @@ class Limits:
             return None
         try:
             if isinstance(dt, bool) or np.iscomplexobj(dt):
-                raise TypeError("not a real number")
+                raise TypeError
             dt = float(dt)
         except (TypeError, ValueError) as exc:
             raise LimitsError(f"dt must be a number of seconds, got {brief(dt)}") from exc
