@@ -382,3 +382,9 @@ def test_from_arm_names_what_it_got():
     with pytest.raises(LimitsError) as info:
         ftqp.Limits.from_arm("panda", q=np.zeros(7), dt=0.01)
     assert str(info.value) == "arm must be an arm with stored limits (ftqp.models), got 'panda'"
+
+
+def test_a_complex_limit_is_named_with_its_values():
+    with pytest.raises(LimitsError) as info:
+        ftqp.Limits(qd_max=[1 + 2j, 1])
+    assert str(info.value) == "qd_max must be real, got complex values [(1+2j), 1]"
