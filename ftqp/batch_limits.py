@@ -64,6 +64,8 @@ def _values(value, name: str, *, finite: bool = False) -> np.ndarray | None:
 
 def _sizes(raw: dict, n) -> tuple[int | None, int]:
     """``(B, n)``: the members from the (B, n) arrays (None without any) and the joints from every array or ``n``."""
+    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+        raise LimitsError(f"n must be a positive number of joints, got {brief(n)}")
     shapes = {k: v.shape for k, v in raw.items() if v is not None and v.ndim >= 1}
     joints = {shape[-1] for shape in shapes.values()} | ({n} if n is not None else set())
     members = {shape[0] for shape in shapes.values() if len(shape) == 2}
@@ -73,8 +75,6 @@ def _sizes(raw: dict, n) -> tuple[int | None, int]:
     if not joints:
         raise LimitsError("BatchLimits needs n when every limit is a scalar (or use one ftqp.Limits for all members)")
     (size,) = joints
-    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-        raise LimitsError(f"n must be a positive number of joints, got {brief(size)}")
     return (next(iter(members)) if members else None), int(size)
 
 

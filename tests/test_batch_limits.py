@@ -60,6 +60,11 @@ def test_shared_options_fit_any_stack():
     with pytest.raises(LimitsError, match="needs n"):
         BatchLimits(dqd_max=0.3)
     assert BatchLimits(dqd_max=0.3, n=4).bound_data.shape == (1, 3, 4)
+    for n in (0, 7.0, True, "7"):
+        with pytest.raises(LimitsError, match="n must be a positive number"):
+            BatchLimits(dqd_max=np.ones((3, N)), n=n)
+    with pytest.raises(LimitsError, match="n=6"):
+        BatchLimits(dqd_max=np.ones((3, N)), n=6)
 
 
 @pytest.mark.parametrize("rows", ["xyz", "full"])
