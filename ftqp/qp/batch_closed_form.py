@@ -59,15 +59,16 @@ def scalings(J, healthy, b, lb, ub) -> tuple[np.ndarray, np.ndarray, np.ndarray,
             big = np.abs(part).max(axis=1)
             part = part / np.where(big > 0, big, 1.0)[:, None]
             norms[odd] = np.sqrt(np.einsum("ck,ck->c", part, part)) * big
-    s_J = np.where(nJ > 0, power_of_two(np.where(nJ > 0, nJ, 1.0)), 1.0)
+    s_J = power_of_two(np.where(nJ > 0, nJ, 1.0))  # power_of_two(1) = 1
     v = nb / s_J
     idle = np.flatnonzero(~(v > 0))
     if idle.size:
-        h, lo, hi = healthy[idle], lb[idle], ub[idle]
-        push = np.maximum(np.where(h, np.maximum(lo, 0.0), 0.0), np.where(h, np.maximum(-hi, 0.0), 0.0))
+        # Bounds that exclude u = 0, each on its own (as Scaling.of: an infinite one is skipped, not its joint).
+        h = healthy[idle]
+        push = np.where(np.concatenate([h, h], 1), np.maximum(np.concatenate([lb[idle], -ub[idle]], 1), 0.0), 0.0)
         v[idle] = np.where(np.isfinite(push), push, 0.0).max(axis=1)
     usable = (v > 0) & np.isfinite(v)
-    s_u = np.where(usable, power_of_two(np.where(usable, v, 1.0)), 1.0)
+    s_u = power_of_two(np.where(usable, v, 1.0))
     return s_J, s_u, nJ, nb
 
 
@@ -114,7 +115,7 @@ def closed_form(J: np.ndarray, qd: np.ndarray, mask: np.ndarray, lb: np.ndarray,
     ftqp.solve's fast path computes it on the normalised problem (bounds ``lb, ub`` (B, n) on ``u``)."""
     healthy = ~mask
     # Members beyond the moderate range may overflow here: they are computed again below.
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):
         if J.shape[1] <= 3:
             nJ = np.sqrt(np.einsum("cn,cn->c", np.einsum("cmn,cmn->cn", J, J), healthy.astype(float)))
             cf = closed_form_batch(J, qd, mask)
@@ -143,6 +144,21 @@ def _check_range(odd: np.ndarray, nJ: np.ndarray, nb: np.ndarray) -> None:
                          "exceeds the floating-point range (1.8e308); rescale J or qd (the answer scales with them)")
 
 
+def _lost_as_one_column(Jn: np.ndarray, b_n: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(J, qd)`` whose healthy columns are ``Jn``'s and whose lost contribution is ``b_n``: ``b_n`` as the first
+    locked column, at unit velocity, the other locked columns and velocities zero.
+
+    ``J_L / s_J`` and ``qd_L / s_u`` may each leave the floating-point range where their product ``b / (s_J s_u)``
+    does not (locked columns 2^1000 times the healthy ones, healthy velocities 2^1000 times the lost ones).
+    """
+    rows = np.flatnonzero(mask.any(axis=1))  # the others lose nothing: b_n = 0
+    first = np.argmax(mask[rows], axis=1)
+    Jn[rows, :, first] = b_n[rows]
+    qd = np.zeros(mask.shape)
+    qd[rows, first] = 1.0
+    return Jn, qd
+
+
 def _normalised(J, qd, mask, lb, ub, out: ClosedForms, odd: np.ndarray) -> None:
     """The closed forms of the members ``odd`` (their data given) from their normalised problems, into ``out``."""
     b = out.b[odd]
@@ -150,7 +166,8 @@ def _normalised(J, qd, mask, lb, ub, out: ClosedForms, odd: np.ndarray) -> None:
         s_J, s_u, nJ, nb = scalings(J, ~mask, b, lb, ub)
     _check_range(odd, nJ, nb)
     if out.soa is None:
-        cf = closed_form_batch(J / s_J[:, None, None], qd / s_u[:, None], mask)
+        Jn, qd_n = _lost_as_one_column(J * ~mask[:, None, :] / s_J[:, None, None], b / (s_J * s_u)[:, None], mask)
+        cf = closed_form_batch(Jn, qd_n, mask)
         u_n, jump_n = cf.u, cf.jump
     else:
         Jn = take(out.soa, odd) / s_J

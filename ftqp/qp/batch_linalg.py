@@ -41,11 +41,14 @@ def mat_t_vec(A: np.ndarray, y: np.ndarray) -> np.ndarray:
 def cond_ok(tr: np.ndarray, log_det: np.ndarray, p: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """:func:`ftqp.qp.linalg._well_conditioned` per member, from the trace and log-determinant of a p x p Gram
     matrix (``cond(G) <= tr(G) (tr(G) / (p - 1))^(p - 1) / det(G)``)."""
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+    # A zero trace gives a lower bound of 0 or NaN, which fails the test below; at p = 1 the bound is tr(G) up to
+    # rounding. log_bound >= 0 for a Gram matrix (AM-GM), so the division cannot overflow.
+    with np.errstate(divide="ignore", invalid="ignore"):
         q = np.maximum(p - 1, 1)
         log_bound = np.log(tr) + (p - 1) * np.log(tr / q) - log_det
-        lower = np.where(p == 1, tr, tr / (p * np.exp(np.minimum(log_bound, 700.0))))
-    return (tr > 0.0) & (lower * GRAM_COND_LIMIT > np.maximum(tr, scale * scale))
+        bound = np.exp(np.minimum(log_bound, 700.0))  # pragma: no mutate (the clamp only avoids overflow)
+        lower = tr / (p * bound)
+    return lower * GRAM_COND_LIMIT > np.maximum(tr, scale * scale)
 
 
 def gram(A: np.ndarray, rows: bool) -> np.ndarray:
@@ -71,14 +74,13 @@ def cholesky(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = np.sqrt(np.where(s > 0.0, s, 1.0))
         L[j, j] = d
         log_det += 2.0 * np.log(d)
-        if j + 1 < p:
-            L[j + 1:, j] = (G[j + 1:, j] - np.einsum("ikc,kc->ic", L[j + 1:, :j], L[j, :j])) / d
+        L[j + 1:, j] = (G[j + 1:, j] - np.einsum("ikc,kc->ic", L[j + 1:, :j], L[j, :j])) / d
     return L, ok, log_det
 
 
 def triangular_inverse(L: np.ndarray) -> np.ndarray:
     """``L^{-1}`` (p, p, C) of the factors of :func:`_cholesky`."""
-    p = L.shape[0]
+    p = len(L)
     Linv = np.zeros_like(L)
     for i in range(p):
         Linv[i, i] = 1.0 / L[i, i]
@@ -112,7 +114,7 @@ def well_conditioned(L, ok, log_det, p, scale, tr, bordered=0) -> np.ndarray:
 
 def cholesky_solve(L: np.ndarray, r: np.ndarray) -> np.ndarray:
     """``G^{-1} r`` per member from the factors ``L`` (p, p, C) of :func:`_cholesky`: (p, C) -> (p, C)."""
-    p = L.shape[0]
+    p = len(L)
     y = np.empty_like(r)
     for i in range(p):
         y[i] = (r[i] - np.einsum("kc,kc->c", L[i, :i], y[:i])) / L[i, i]
