@@ -80,6 +80,7 @@ class PreviewMPC(MPCController):
 
     def __post_init__(self) -> None:
         self.jacobian = "plan"
+        self.target = "held"  # its own reference replaces the targets: no task plan handed by the loop
         self.weights = MPCWeights(feedback=0.0)
         super().__post_init__()
 

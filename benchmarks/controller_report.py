@@ -7,11 +7,13 @@ from pathlib import Path
 import numpy as np
 
 KINDS = ("velocity", "acceleration", "position")
-LIMIT_AWARE = ("qp", "mpc", "preview")
+LIMIT_AWARE = ("qp", "mpc", "oracle")
 TIE = 0.005
 """Relative difference in integrated velocity error within which two runs are reported as a tie."""
 TARGET_N10_MS = 1.0
 TARGET_N150_MS = 5.0
+HEADLINE = "mpc hpipm N=150 preview plan"
+"""The configuration the report leads with (:data:`benchmarks.controllers.HEADLINE`)."""
 
 
 def _table(header: list[str], rows: list[list]) -> list[str]:
@@ -66,8 +68,8 @@ def targets(data: dict) -> dict:
     for lab in [c for c in data["controllers"] if c.startswith("mpc") and any(f"N={n}" in c for n in (50, 150))]:
         out["mpc"][lab] = _compare(by, greedy, lab)
         out["mpc_all"][lab] = _compare(by, bound, lab)
-    if "preview" in data["controllers"]:
-        out["preview"] = _compare(by, names, "preview")
+    if "oracle" in data["controllers"]:
+        out["oracle"] = _compare(by, names, "oracle")
     out["names"] = names
     return out
 
@@ -133,7 +135,7 @@ def plot(data: dict, out: Path) -> list[str]:
     by = _by(data)
     bound = set(greedy_bound(data))
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
-    for lab, marker in (("mpc hpipm N=10", "v"), ("mpc hpipm N=50", "o"), ("mpc hpipm N=150", "s")):
+    for lab, marker in (("mpc hpipm N=150", "v"), ("mpc hpipm N=150 ramp", "o"), (HEADLINE, "s")):
         for filled in (True, False):
             pts = [(by[c, "qp"]["integrated_velocity_error_m"], by[c, lab]["integrated_velocity_error_m"])
                    for c in (x["name"] for x in data["cases"])
@@ -184,6 +186,11 @@ def write_report(data: dict, out: Path) -> None:
                  f"healthy joints on some step after the fault): {len(t['greedy_bound'])} of {n_cases} "
                  f"({', '.join(t['greedy_bound']) or 'none'}). The paper's compensation breaks a limit on "
                  f"{len(t['limit_bound'])} of {n_cases}.")
+    if HEADLINE in t["mpc"]:
+        lines.append(f"- Headline, chosen before the run ({HEADLINE}: the task plan of StepState.preview as the target "
+                     "over the longest horizon within the speed target, with the Jacobian along the plan; "
+                     "docs/simulation.md says why). "
+                     + _target_line(HEADLINE, t["mpc"][HEADLINE], "greedy-limit-bound").removeprefix(f"- {HEADLINE}: "))
     for key, where in (("mpc", "greedy-limit-bound"), ("mpc_all", "compensation-breaking")):
         for lab, v in t[key].items():
             lines.append(_target_line(lab, v, where))
@@ -200,7 +207,8 @@ def write_report(data: dict, out: Path) -> None:
                     _summary_rows(data))
     cols = [c for c in ("compensate", "qp", "mpc hpipm N=10", "mpc hpipm N=50", "mpc hpipm N=150",
                         "mpc hpipm N=50 norm", "mpc hpipm N=150 norm", "mpc hpipm N=50 ramp", "mpc hpipm N=150 ramp",
-                        "preview", "mpc hpipm N=50 plan")
+                        "mpc hpipm N=50 preview", "mpc hpipm N=150 preview", "mpc hpipm N=50 preview plan",
+                        HEADLINE, "oracle", "mpc hpipm N=50 plan")
             if c in data["controllers"]]
     lines += ["", "## Per scenario", "", "Integrated velocity error (mm) / time to recover (ms). Greedy bound: the "
               "greedy qp's steps held by a position or braking bound (its joints, 1-based); compensation breaks: "
@@ -240,10 +248,10 @@ def _reading(data: dict) -> list[str]:
 
 def _headroom(t: dict) -> list[str]:
     """What a perfect preview of the reference gains over the greedy qp (the most any plan could)."""
-    v = t.get("preview")
+    v = t.get("oracle")
     if not v:
         return []
-    return [f"- preview (mpc over the rest of the run with the healthy run's future velocity as its target, "
+    return [f"- oracle (mpc over the rest of the run with the healthy run's future velocity as its target, "
             f"benchmarks/controller_oracle.py): integrated velocity error below the greedy qp's by more than "
             f"{TIE:.1%} on {v['clearly_lower']} of {v['n']} scenarios, within {TIE:.1%} on {v['tied']}."]
 

@@ -6,10 +6,13 @@ Controllers: compensate (the paper), restart, qp (the greedy limit-aware QP with
 steps on which a position or braking bound holds it, :class:`benchmarks.controller_oracle.BoundQP`), mpc on
 hpipm (staged layout) at N = 10, 50, 150 with the target held and the Jacobian frozen, at N = 50 and 150 with
 the stages weighted by their inverse error (``norm``, the integrated error's norm rather than its square) and
-with the target extrapolated along its last change (``ramp``), at N = 50 on every fourth scenario along the
-plan and with the position feedback K = 20 1/s (the others have K = 0, as the qp controller has no feedback);
-``preview``, mpc over the rest of the run given the healthy run's future end-effector velocity (an oracle no
-causal controller is: what planning could gain at most, :class:`benchmarks.controller_oracle.PreviewMPC`);
+with the target extrapolated along its last change (``ramp``), at N = 50 and 150 targeting the task plan over
+the horizon (``preview``: the planned end-effector velocity of ``StepState.preview``, the controller's default),
+with the Jacobian frozen and along the plan (``preview plan``, the headline configuration), at N = 50 on every
+fourth scenario along the plan and with the position feedback K = 20 1/s (the others have K = 0, as the qp
+controller has no feedback); ``oracle``, mpc over the rest of the run given the healthy run's future
+end-effector velocity (what no causal controller measures: what planning could gain at most,
+:class:`benchmarks.controller_oracle.PreviewMPC`);
 and mpc on a second plugin: qpOASES (dense) at N = 10 on every scenario and DAQP (dense) at N = 50 on every
 fourth. No second plugin runs at N = 150: the dense layout's 900 variables cost qpOASES and DAQP seconds per
 solve, and OSQP on the staged layout took 1.4 s of processor time per solve at N = 50 and stopped at its
@@ -17,7 +20,7 @@ iteration cap on 3 of 20 (``--all-plugins`` adds OSQP at N = 50 and 150 on every
 
 Writes benchmarks/results/controllers/{results.json, REPORT.md, *.png}.
 
-    python -m benchmarks.controllers            # 20 scenarios, about 40 min on a loaded 2-core machine
+    python -m benchmarks.controllers            # 20 scenarios, about 9 min on a quiet 2-core machine
     python -m benchmarks.controllers --quick    # 4 scenarios
     python -m benchmarks.controllers --report-only   # REPORT.md and the plot again from results.json
 """
@@ -36,6 +39,7 @@ from ftqp.controllers import MPCController, MPCWeights
 from ftqp.errors import FtqpError
 from ftqp.simulation import simulate
 
+from . import controller_report
 from . import controller_scenarios as cs
 from .controller_oracle import BoundQP, PreviewMPC
 
@@ -43,6 +47,10 @@ OUT = Path(__file__).resolve().parent / "results" / "controllers"
 
 RECOVERY_TOL = 0.01
 """End-effector velocity error (m/s) below which a run counts as recovered, once it stays below."""
+
+HEADLINE = controller_report.HEADLINE
+"""The configuration the report leads with, chosen before the run (docs/simulation.md says why): the task plan
+as the target over the longest horizon within the speed target, the Jacobian along the plan over its 150 ms."""
 
 NORM_FLOOR = 1e-3
 """``MPCWeights.norm_floor`` of the "norm" mpc runs (m/s): a tenth of :data:`RECOVERY_TOL`."""
@@ -64,12 +72,13 @@ class Spec:
     norm_floor: float | None = None
     """``MPCWeights.norm_floor``: stage weights ``1 / |error|`` along the previous plan (None: plain squares)."""
     target: str = "held"
-    """``MPCController.target``: the target held over the horizon, or extrapolated along its last change."""
+    """``MPCController.target``: the target held over the horizon, extrapolated along its last change, or the task
+    plan's (``"preview"``)."""
 
     def make(self, case: cs.Case | None = None):
         if self.kind == "qp":
             return BoundQP()  # the greedy qp controller; it also counts its position- and braking-bound steps
-        if self.kind == "preview":
+        if self.kind == "oracle":
             reference, first = _healthy_reference(case)
             return PreviewMPC(horizon=len(reference) - first, plugin=self.plugin, reference=reference)
         if self.kind != "mpc":
@@ -92,7 +101,11 @@ def specs(quick: bool, all_plugins: bool) -> list[Spec]:
            Spec("mpc hpipm N=150 norm", "mpc", 150, "hpipm", norm_floor=NORM_FLOOR),
            Spec("mpc hpipm N=50 ramp", "mpc", 50, "hpipm", target="ramp"),
            Spec("mpc hpipm N=150 ramp", "mpc", 150, "hpipm", target="ramp"),
-           Spec("preview", "preview", plugin="hpipm"),
+           Spec("mpc hpipm N=50 preview", "mpc", 50, "hpipm", target="preview"),
+           Spec("mpc hpipm N=150 preview", "mpc", 150, "hpipm", target="preview"),
+           Spec("mpc hpipm N=50 preview plan", "mpc", 50, "hpipm", "plan", target="preview"),
+           Spec(HEADLINE, "mpc", 150, "hpipm", "plan", target="preview"),
+           Spec("oracle", "oracle", plugin="hpipm"),
            Spec("mpc hpipm N=50 plan", "mpc", 50, "hpipm", "plan", every=4),
            Spec("mpc hpipm N=50 K=20", "mpc", 50, "hpipm", feedback=20.0, every=4),
            Spec("mpc qpoases N=10", "mpc", 10, "qpoases"),
@@ -143,7 +156,8 @@ def run_one(case: cs.Case, spec: Spec) -> dict:
         cpu = np.asarray(ctrl.solve_cpu_times) * 1e3
         row.update(failures=x["mpc_fallbacks"], last_failure=x["mpc_last_failure"],
                    solve_ms_median=float(np.median(solve)), solve_ms_p95=float(np.percentile(solve, 95)),
-                   solve_ms_max=float(solve.max()), solve_cpu_ms_median=float(np.median(cpu)))
+                   solve_ms_max=float(solve.max()), solve_cpu_ms_median=float(np.median(cpu)),
+                   previewed=x.get("mpc_previewed", 0))
     elif "qp_fallbacks" in x:
         row.update(failures=x["qp_fallbacks"], last_failure=x["qp_last_failure"])
         if "bound_steps" in x:

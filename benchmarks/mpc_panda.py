@@ -1,7 +1,9 @@
 """The mpc controller on ``panda-limits``: the table of docs/simulation.md and the README's comparison figure.
 
 Runs the greedy qp (without and with the position feedback K = 20 1/s) and the mpc controller (qpOASES dense
-at N = 1 and 10, hpipm staged at N = 10, 50 and 150, and N = 50 with the Jacobian along the plan) on the
+at N = 1 and 10, hpipm staged at N = 10, 50 and 150, and N = 50 with the Jacobian along the plan, all with the
+task plan over the horizon as their target, the default; and qpOASES N = 10 and hpipm N = 150 with the target
+held over the horizon, as without a plan) on the
 ``panda-limits`` scenario (dt = 1 ms), writes docs/runs/mpc-panda.json, renders its table into
 docs/simulation.md and draws docs/img/mpc_panda.png.
 
@@ -30,6 +32,8 @@ RUNS = (
     ("mpc hpipm N=50", dict(horizon=50, plugin="hpipm"), 0.0),
     ("mpc hpipm N=150", dict(horizon=150, plugin="hpipm"), 0.0),
     ("mpc hpipm N=50, Jacobian along the plan", dict(horizon=50, plugin="hpipm", jacobian="plan"), 0.0),
+    ("mpc qpoases N=10, target held", dict(horizon=10, plugin="qpoases", target="held"), 0.0),
+    ("mpc hpipm N=150, target held", dict(horizon=150, plugin="hpipm", target="held"), 0.0),
 )
 """Label, controller (name or MPCController arguments), simulate's feedback gain (1/s)."""
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from ..backends.registry import check as check_solver
 from ..errors import UnknownNameError
-from .base import Controller, StepState
+from .base import Controller, Preview, StepState
 from .mapping import CompensateController, RestartController, map_fault, pinv_solve
 from .mpc import MPCController, MPCWeights
 from .qp import QPController
@@ -55,6 +55,7 @@ __all__ = [
     "Controller",
     "MPCController",
     "MPCWeights",
+    "Preview",
     "QPController",
     "RestartController",
     "StepState",

@@ -7,7 +7,9 @@ the joint velocities it returns (the locked joints' entries are set to 0).
 
 Write one by subclassing :class:`Controller` and implementing
 :meth:`Controller.command`; keep state between steps on ``self`` and clear it
-in :meth:`Controller.reset`. See ``docs/simulation.md`` for an example.
+in :meth:`Controller.reset`. A controller that plans ahead sets
+:attr:`Controller.preview_steps` and reads the task plan over its horizon from
+:attr:`StepState.preview` (a :class:`Preview`). See ``docs/simulation.md`` for an example.
 """
 
 from __future__ import annotations
@@ -24,6 +26,35 @@ from ..limits import Limits
 
 if TYPE_CHECKING:
     from ..kinematics import DHArm
+
+
+@dataclass(frozen=True)
+class Preview:
+    """The task plan at the present step and over the next ``N`` steps: what a controller tracking a planned
+    trajectory knows of the future, and nothing else (no future state, no future fault).
+
+    Row ``i`` (``i = 0 .. N``) is the plan at ``t + i dt``: row 0 the present, row ``i`` the plan at the start
+    of the ``i``-th step ahead. It comes from the trajectory (``Trajectory.reference``), which holds still after
+    its end.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N + 1,)
+        Times ``t + i dt`` (s).
+    position : numpy.ndarray, shape (N + 1, 3)
+        The planned end-effector position ``x_ref`` at those times (m, base frame).
+    velocity : numpy.ndarray, shape (N + 1, 3)
+        The planned end-effector velocity ``xd_ref`` at those times (m/s, base frame).
+    """
+
+    t: np.ndarray
+    position: np.ndarray = field(repr=False)
+    velocity: np.ndarray = field(repr=False)
+
+    @property
+    def steps(self) -> int:
+        """``N``: the steps ahead of the present that the preview covers."""
+        return self.t.shape[0] - 1
 
 
 @dataclass(frozen=True)
@@ -54,6 +85,10 @@ class StepState:
         ``Limits.from_arm(arm, q=q, dt=dt, qd_prev=qd_prev)``, that is velocity,
         acceleration from ``qd_prev``, position one step ahead and braking, as
         far as the arm stores them; None for an arm without limits.
+    preview : Preview or None
+        The task plan at ``t, t + dt, .., t + N dt`` with ``N`` the controller's
+        :attr:`Controller.preview_steps`; None when the controller asks for none or
+        the caller has no plan.
 
     The arrays are the loop's own: read them, do not write into them.
     """
@@ -66,6 +101,7 @@ class StepState:
     dt: float
     t: float
     arm: DHArm | None = field(repr=False, default=None)
+    preview: Preview | None = field(repr=False, default=None)
 
     @cached_property
     def limits(self) -> Limits | None:
@@ -92,9 +128,14 @@ class Controller(ABC):
     command "before" the new lock is computed on a deep copy of the controller
     (``copy.deepcopy``), so that it has no side effect on the run. A
     controller must therefore be deep-copyable.
+
+    A controller that plans ahead sets :attr:`preview_steps` to the steps of the
+    task plan it wants to see: the loop then hands it :attr:`StepState.preview`.
     """
 
     name: str = ""
+    preview_steps: int = 0
+    """Steps ahead of the task plan wanted in :attr:`StepState.preview` (0: no preview, the loop builds none)."""
 
     def reset(self) -> None:
         """Forget the state of a previous run (default: nothing to forget)."""
@@ -112,4 +153,4 @@ class Controller(ABC):
         return {}
 
 
-__all__ = ["Controller", "StepState"]
+__all__ = ["Controller", "Preview", "StepState"]

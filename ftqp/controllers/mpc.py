@@ -30,9 +30,12 @@ FEASIBILITY_TOL = 1e-7
 BRAKE_CHORDS = 6
 """Terminal braking rows per joint: chords of the braking travel up to the plan's fastest final speed (Eq. M5)."""
 
-TARGETS = ("held", "ramp")
-"""The target over the horizon (Eq. M2): this step's held (``"held"``), or extrapolated along its change over the
-last step (``"ramp"``: stage k targets ``x_t + k (x_t - x_{t-1})``, from past commands only, docs/simulation.md)."""
+TARGETS = ("preview", "held", "ramp")
+"""The target over the horizon (Eq. M2): the task plan's (``"preview"``: stage k targets the planned end-effector
+velocity at ``t + k dt`` plus the feedback on the plan's position error, from :attr:`StepState.preview`; this
+step's held when the step carries no preview), this step's held (``"held"``), or extrapolated along its change
+over the last step (``"ramp"``: stage k targets ``x_t + k (x_t - x_{t-1})``, from past commands only);
+docs/simulation.md."""
 
 JACOBIANS = ("frozen", "plan")
 """Where the horizon's Jacobians are evaluated: at the current configuration for every stage (``"frozen"``), or
@@ -48,9 +51,12 @@ class MPCWeights:
     velocity : float
         On the end-effector velocity error ``|J_H v_k - xd_k|^2`` at every step of the horizon ((m/s)^-2).
     feedback : float
-        Task-space position feedback gain ``K`` (1/s): the target velocity is
+        Task-space position feedback gain ``K`` (1/s). Without a preview the target velocity is
         ``xd_k = J qd_nom + K e`` with ``e`` the end-effector lag the controller has accumulated
-        since the fault, ``e = sum dt J (qd_nom - qd)``.
+        since the fault, ``e = sum dt J (qd_nom - qd)``; with one (``target="preview"``) it is
+        ``xd_k = xd_plan(t + k dt) + K (1 - K dt)^k (x_plan(t) - x)``, the plan's velocity plus the
+        feedback on the measured position error against the plan, decaying along the horizon as the
+        error would if the plan were followed (Eq. M2p).
     regularisation : float
         On ``|v_k - qd_nom_H|^2``, the change from the nominal command ((rad/s)^-2); small, so that
         with N = 1 and no limit active the plan is the paper's minimum-change compensation (Eq. 56).
@@ -96,8 +102,9 @@ class MPCController(Controller):
         The QP's layout (:mod:`ftqp.controllers.mpc_layouts`); None: staged for hpipm and OSQP, dense otherwise.
     jacobian : {"frozen", "plan"}
         The horizon's Jacobians (:data:`JACOBIANS`).
-    target : {"held", "ramp"}
-        The target velocity over the horizon (:data:`TARGETS`).
+    target : {"preview", "held", "ramp"}
+        The target velocity over the horizon (:data:`TARGETS`): by default the task plan of
+        :attr:`StepState.preview` (the simulation loop hands ``horizon`` steps of it), held without one.
     weights : MPCWeights
         Objective weights.
     options : dict or None
@@ -123,6 +130,8 @@ class MPCController(Controller):
     ----------
     solves : int
         Steps commanded by the plan.
+    previewed : int
+        Steps whose plan targeted the task plan of :attr:`StepState.preview` (Eq. M2p).
     relaxed : int
         Steps whose plan had to leave out the terminal braking rows (M5), without which it was feasible (step 0
         keeps ``ftqp.Limits``' braking either way).
@@ -139,12 +148,13 @@ class MPCController(Controller):
     plugin: str = "qpoases"
     layout: str | None = None
     jacobian: str = "frozen"
-    target: str = "held"
+    target: str = "preview"
     weights: MPCWeights = field(default_factory=MPCWeights)
     options: dict | None = None
     fallback_solver: str = "daqp"
     verbose: bool = False
     solves: int = 0
+    previewed: int = 0
     relaxed: int = 0
     fallbacks: int = 0
     last_failure: str = ""
@@ -174,6 +184,12 @@ class MPCController(Controller):
         self._greedy = QPController(solver=self.fallback_solver)
         self.reset()
 
+    @property
+    def preview_steps(self) -> int:
+        """Steps of the task plan the loop hands in :attr:`StepState.preview`: the horizon for
+        ``target="preview"``, else none."""
+        return self.horizon if self.target == "preview" else 0
+
     def __deepcopy__(self, memo):
         # The built CasADi solvers and layouts are shared, not copied: a copy only evaluates a command.
         clone = copy.copy(self)
@@ -183,7 +199,7 @@ class MPCController(Controller):
         return clone
 
     def reset(self) -> None:
-        self.solves, self.relaxed, self.fallbacks, self.last_failure = 0, 0, 0, ""
+        self.solves, self.previewed, self.relaxed, self.fallbacks, self.last_failure = 0, 0, 0, 0, ""
         self.solve_times, self.solve_cpu_times = [], []
         self._greedy.reset()
         self._plan: np.ndarray | None = None
@@ -196,6 +212,7 @@ class MPCController(Controller):
         times = np.asarray(self.solve_times) * 1e3
         return {"mpc_horizon": self.horizon, "mpc_plugin": self.plugin, "mpc_layout": self.layout,
                 "mpc_jacobian": self.jacobian, "mpc_target": self.target, "mpc_solves": self.solves,
+                "mpc_previewed": self.previewed,
                 "mpc_relaxed": self.relaxed,
                 "mpc_fallbacks": self.fallbacks, "mpc_last_failure": self.last_failure,
                 "mpc_solve_ms_median": float(np.median(times)) if times.size else None,
@@ -279,14 +296,38 @@ class MPCController(Controller):
 
     def _targets(self, step: StepState) -> np.ndarray:
         """The target end-effector velocity (Eq. M2): ``x_t = J qd_nom + K e``, held (shape (m,)) or, with
-        ``target="ramp"``, ``x_t + k (x_t - x_{t-1})`` at stage k (shape (N, m)).
+        ``target="ramp"``, ``x_t + k (x_t - x_{t-1})`` at stage k (shape (N, m)); with ``target="preview"`` and
+        a preview, the plan's (Eq. M2p, shape (N, m)).
 
-        A subclass may return any one target per stage (a preview of the reference)."""
+        A subclass may return any one target per stage."""
+        if self.target == "preview" and step.preview is not None:
+            self._last_target = None
+            self.previewed += 1
+            return self._plan_targets(step)
         x = step.J @ step.qd_nom + self.weights.feedback * self._lag
         last, self._last_target = self._last_target, x
         if self.target == "held" or last is None or last.shape != x.shape:
             return x
         return x[None] + np.arange(self.horizon)[:, None] * (x - last)[None]
+
+    def _plan_targets(self, step: StepState) -> np.ndarray:
+        """Eq. M2p: stage k targets ``xd_plan(t + k dt) + K (1 - K dt)^k (x_plan(t) - x)`` (m/s, shape (N, m)).
+
+        ``x`` is the end effector's measured position (the arm's forward kinematics at ``q``; without an arm,
+        the plan minus the lag ``e``). A preview shorter than the horizon is held at its last row.
+        """
+        plan, N, K = step.preview, self.horizon, self.weights.feedback
+        rows = np.minimum(np.arange(N), plan.steps)
+        m = step.J.shape[0]
+        velocity = plan.velocity[rows, :m]
+        if K == 0.0:
+            return velocity
+        if step.arm is None:
+            error = self._lag
+        else:
+            error = plan.position[0, :m] - np.asarray(step.arm.position(step.q), dtype=float)[:m]
+        decay = max(1.0 - K * step.dt, 0.0) ** np.arange(N)
+        return velocity + K * decay[:, None] * error[None]
 
     def _stage_weights(self, Js: np.ndarray, target: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
         """Per-stage factors on the velocity term (Eq. M2), shape (N,): ones, or with ``weights.norm_floor``

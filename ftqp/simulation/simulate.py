@@ -22,6 +22,11 @@ whole trajectory. This module generalises it. At every step ``t_k = k dt``:
 4. Both arms integrate ``q <- q + qd dt`` (the command is held for one step);
    a locked joint keeps its angle exactly.
 
+A controller that plans ahead (``Controller.preview_steps = N``) also gets the
+task plan at ``t, t + dt, .., t + N dt`` (``StepState.preview``): the
+trajectory's ``x_ref`` and ``xd_ref``, sampled once before the run, and
+nothing else of the future.
+
 The *jump* at a fault instant is the change in commanded end-effector
 velocity that the new lock causes at that instant: ``J (qd_after - qd_before)``
 with ``qd_before`` the command without the new lock, evaluated at the same
@@ -43,7 +48,7 @@ from numbers import Real
 import numpy as np
 
 from .._validation import brief
-from ..controllers import Controller, StepState, make_controller, pinv_solve
+from ..controllers import Controller, Preview, StepState, make_controller, pinv_solve
 from ..errors import InputError, MissingExtraError, ShapeError, UnknownNameError
 from ..fault import Fault
 from ..kinematics import DHArm
@@ -133,6 +138,25 @@ def _controller(controller, arm: DHArm, solver: str | None) -> Controller:
     if not isinstance(controller, Controller):
         raise InputError(f"controller must be a name or an ftqp.controllers.Controller, got {controller!r}")
     return controller
+
+
+def _plan(run: _Run, ctrl: Controller) -> Callable[[int], Preview | None]:
+    """``preview(k)``: the task plan at steps ``k .. k + N`` (``N = ctrl.preview_steps``), or None for N = 0.
+
+    The trajectory is sampled once, ``N`` steps beyond the run (it holds still after its end); each
+    preview is a read-only view of those samples.
+    """
+    N = getattr(ctrl, "preview_steps", 0)
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
+        raise InputError(f"controller {ctrl.name or type(ctrl).__name__!r}: preview_steps must be a number of "
+                         f"steps >= 0, got {N!r}")
+    if N == 0:
+        return lambda k: None
+    t = np.arange(run.steps + N) * run.dt
+    x, xd = run.trajectory.reference(t)
+    for a in (t, x, xd):
+        a.flags.writeable = False
+    return lambda k: Preview(t=t[k:k + N + 1], position=x[k:k + N + 1], velocity=xd[k:k + N + 1])
 
 
 def _nominal(run: _Run, q: np.ndarray, k: int, same: bool):
@@ -261,6 +285,7 @@ def simulate(
     run = _prepare(arm, trajectory, q0, faults, dt, feedback, nominal)
     ctrl = _controller(controller, arm, solver)
     ctrl.reset()
+    preview = _plan(run, ctrl)
     n, dt = arm.n, run.dt
     log = Recorder(run.steps, n)
     q = np.stack([run.q0, run.q0])  # [0] healthy, [1] faulty
@@ -270,9 +295,10 @@ def simulate(
     with _progress(show, run.steps, ctrl.name, progress_callback) as tick:
         for k in range(run.steps):
             p, J, qd_nom = _nominal(run, q, k, same=not locked)
-            step = StepState(J=J[1], qd_nom=qd_nom[1], fault=Fault(n, locked), q=q[1], qd_prev=qd_prev,
-                             dt=dt, t=float(run.t[k]), arm=arm)
             new = run.locks.get(k)
+            plan = preview(k) if locked or new is not None else None  # the controller runs from the first fault
+            step = StepState(J=J[1], qd_nom=qd_nom[1], fault=Fault(n, locked), q=q[1], qd_prev=qd_prev,
+                             dt=dt, t=float(run.t[k]), arm=arm, preview=plan)
             if new is not None:
                 before = _counterfactual(ctrl, step)
                 locked = tuple(sorted(locked + tuple(lock.joint for lock in new)))
