@@ -20,7 +20,7 @@ import numpy as np
 from ..backends import registry
 from ..errors import InfeasibleBoundsError, InputError, SolverError
 from .base import Controller, StepState
-from .mpc_layouts import LAYOUTS, Horizon
+from .mpc_layouts import LAYOUTS, Horizon, reachable
 from .mpc_plugins import TOLERANCES, available_plugins, check_options, check_plugin, pick_layout, plugin_options
 from .qp import QPController
 
@@ -381,8 +381,8 @@ class MPCController(Controller):
         q = step.q[idx]
         lo, hi = q_min - q, q_max - q
         return Horizon(blocks, grads, lbv, ubv, reach, lo, hi, margin, brake, has_stop,
-                       step.qd_prev[idx].astype(float), dt, _reachable(lbv[0], ubv[0], reach, qd_max, a, has_stop,
-                                                                       lo, hi, N, dt))
+                       step.qd_prev[idx].astype(float), dt,
+                       reachable(lbv[0], ubv[0], reach, qd_max, a, has_stop, lo, hi, N, dt))
 
     def _built(self, hz: Horizon):
         """The layout and conic solver for this shape, period and set of tracked joints, built on first use."""
@@ -441,25 +441,6 @@ class MPCController(Controller):
             raise SolverError(f"casadi:{self.plugin} returned a plan outside its bounds by {excess:.3g}",
                               solver=self.plugin, status="infeasible answer")
         return layout.velocities(x)
-
-
-def _reachable(lb0, ub0, reach, qd_max, a, has_stop, lo, hi, N: int, dt: float) -> np.ndarray:
-    """Joints whose position rows (M4, M5) a plan within the velocity and acceleration bounds can reach.
-
-    The plan is at most ``s_k = min(qd_max, s_0 + k qdd_max dt)`` fast at step k (``s_0`` step 0's bound), so
-    ``|q_N - q| <= dt sum_k s_k``; every braking row (M5) is at most the braking travel ``T(s_{N-1})``
-    at ``|v_{N-1}| <= s_{N-1}`` (each chord of the convex ``T``, extended beyond its interval, lies below it).
-    A joint farther than their sum from both ends of its range cannot meet either row.
-    """
-    steps = np.arange(N)[:, None]
-    gain = np.where(steps > 0, steps * np.where(steps > 0, reach[None], 0.0), 0.0)  # no inf * 0
-    speed = np.minimum(np.maximum(np.abs(lb0), np.abs(ub0))[None] + gain, qd_max)
-    travel = dt * speed.sum(axis=0)
-    last = speed[-1]
-    with np.errstate(invalid="ignore"):
-        stop = np.where(has_stop, last**2 / (2 * a) + last * dt / 2 + a * dt**2 / 8, 0.0)
-    room = np.minimum(hi, -lo)
-    return ~(travel + stop < room * (1 - 1e-9))
 
 
 __all__ = ["BRAKE_CHORDS", "FEASIBILITY_TOL", "JACOBIANS", "TARGETS", "MPCController", "MPCWeights",

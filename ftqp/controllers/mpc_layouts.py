@@ -305,4 +305,23 @@ LAYOUTS = {"dense": DenseLayout, "staged": StagedLayout}
 """The layouts by name (``MPCController(layout=...)``)."""
 
 
-__all__ = ["BIG", "LAYOUTS", "ConicData", "DenseLayout", "Horizon", "StagedLayout"]
+def reachable(lb0, ub0, reach, qd_max, a, has_stop, lo, hi, N: int, dt: float) -> np.ndarray:
+    """Joints whose position rows (M4, M5) a plan within the velocity and acceleration bounds can reach.
+
+    The plan is at most ``s_k = min(qd_max, s_0 + k qdd_max dt)`` fast at step k (``s_0`` step 0's bound), so
+    ``|q_N - q| <= dt sum_k s_k``; every braking row (M5) is at most the braking travel ``T(s_{N-1})``
+    at ``|v_{N-1}| <= s_{N-1}`` (each chord of the convex ``T``, extended beyond its interval, lies below it).
+    A joint farther than their sum from both ends of its range cannot meet either row.
+    """
+    steps = np.arange(N)[:, None]
+    gain = np.where(steps > 0, steps * np.where(steps > 0, reach[None], 0.0), 0.0)  # no inf * 0
+    speed = np.minimum(np.maximum(np.abs(lb0), np.abs(ub0))[None] + gain, qd_max)
+    travel = dt * speed.sum(axis=0)
+    last = speed[-1]
+    with np.errstate(invalid="ignore"):
+        stop = np.where(has_stop, last**2 / (2 * a) + last * dt / 2 + a * dt**2 / 8, 0.0)
+    room = np.minimum(hi, -lo)
+    return ~(travel + stop < room * (1 - 1e-9))
+
+
+__all__ = ["BIG", "LAYOUTS", "ConicData", "DenseLayout", "Horizon", "StagedLayout", "reachable"]

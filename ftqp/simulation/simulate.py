@@ -260,7 +260,9 @@ def simulate(
         The fault schedule (0-based joints, seconds).
     controller : {"compensate", "mpc", "qp", "restart"} or ftqp.controllers.Controller
         The faulty arm's controller once a joint has locked; it is
-        :meth:`~ftqp.controllers.Controller.reset` before the run.
+        :meth:`~ftqp.controllers.Controller.reset` before the run. A controller with
+        ``preview_steps = N > 0`` (the mpc controller: its horizon) gets the task plan at
+        ``t .. t + N dt`` in ``StepState.preview`` (:class:`ftqp.controllers.Preview`).
     dt : float
         Step (s).
     feedback : float
