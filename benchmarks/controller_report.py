@@ -259,7 +259,8 @@ def _headroom(t: dict) -> list[str]:
 def _speed_lines(data: dict) -> list[str]:
     out = []
     for lab, target in (("mpc hpipm N=10", TARGET_N10_MS), ("mpc qpoases N=10", TARGET_N10_MS),
-                        ("mpc hpipm N=150", TARGET_N150_MS), ("mpc osqp N=150", TARGET_N150_MS)):
+                        ("mpc hpipm N=150", TARGET_N150_MS), (HEADLINE, TARGET_N150_MS),
+                        ("mpc osqp N=150", TARGET_N150_MS)):
         rs = [r for r in data["rows"] if r["controller"] == lab and "solve_ms_median" in r]
         if not rs:
             continue

@@ -20,7 +20,7 @@ iteration cap on 3 of 20 (``--all-plugins`` adds OSQP at N = 50 and 150 on every
 
 Writes benchmarks/results/controllers/{results.json, REPORT.md, *.png}.
 
-    python -m benchmarks.controllers            # 20 scenarios, about 9 min on a quiet 2-core machine
+    python -m benchmarks.controllers            # 20 scenarios (56 min under heavy load)
     python -m benchmarks.controllers --quick    # 4 scenarios
     python -m benchmarks.controllers --report-only   # REPORT.md and the plot again from results.json
 """

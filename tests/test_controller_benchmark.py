@@ -92,3 +92,21 @@ def test_the_preview_targets_the_reference_ahead_and_holds_its_end():
         dt, t = 1e-3, 0.027
 
     np.testing.assert_array_equal(ctrl._targets(_Step())[:, 0], [27, 28, 29, 29, 29])
+
+
+def test_the_readme_and_the_docs_quote_the_committed_controller_report():
+    import json
+
+    root = controllers.OUT.parents[2]
+    data = json.loads((controllers.OUT / "results.json").read_text())
+    t = controller_report.targets(data)
+    head = t["mpc"][controllers.HEADLINE]
+    readme = (root / "README.md").read_text()
+    docs = (root / "docs" / "simulation.md").read_text()
+    assert f"on {head['lower']} of the {head['n']} scenarios where the greedy qp's own" in readme
+    assert f"below the greedy qp's on {head['lower']}\n  of the {head['n']} greedy-limit-bound scenarios" in docs
+    verdict = "met" if head["lower"] >= 0.8 * head["n"] else "missed"
+    assert f"(target 80 %: {verdict};" in readme and f"The target is {verdict} by the headline" in docs
+    assert (not head["later"]) == ("recovers no later on every one" in readme)
+    everywhere = t["mpc_all"][controllers.HEADLINE]
+    assert f"over all 20 it is lower on {everywhere['lower']}," in readme
