@@ -8,6 +8,7 @@ far from 1 so that a wrong unit conversion shows.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 
@@ -16,7 +17,7 @@ import pytest
 
 import ftqp
 from ftqp.errors import SolverError
-from ftqp.qp import records
+from ftqp.qp import activeset, records
 from ftqp.qp.scaling import Scaling
 
 from .reference import brute_force
@@ -308,3 +309,20 @@ def test_bad_answers_are_failures(bad, status):
     assert str(err).startswith(f"scripted failed on stage 1: {status}")
     assert err.solver == "scripted" and err.status == status
     assert err.problem is backend.calls[-1]["problem"] and err.solution.extras["iterations"] == 7
+
+
+@pytest.mark.parametrize("solver", ["scripted", "failing", "daqp"])
+def test_both_stages_report_the_certificates_steps_and_violation(solver, monkeypatch):
+    """The stage records carry the certified point's ``steps`` and ``dual_violation`` (marked here: 7 and 0.25)."""
+    real = activeset.solve
+
+    def marked(*args, **kwargs):
+        point = real(*args, **kwargs)
+        return None if point is None else dataclasses.replace(point, steps=7, dual_violation=0.25)
+
+    monkeypatch.setattr(activeset, "solve", marked)
+    J, qd, locked, lim = _fault(13)
+    backend = {"daqp": "daqp", "scripted": Scripted(), "failing": Scripted(failing())}[solver]
+    res = ftqp.solve(J, qd, locked, lim, solver=backend, fast_path=False)
+    assert [s.steps for s in res.stages] == [7, 7]
+    assert [s.dual_violation for s in res.stages] == [0.25, 0.25]
