@@ -221,6 +221,43 @@ def test_under_strict_the_backends_multipliers_guess_the_face():
     _close(res.u, u_ref)
 
 
+def test_under_strict_stage_2_is_polished_from_the_backends_multipliers():
+    """Stage 1 answers 0 (too far for strict's steps); stage 2 answers 0 with the optimum's bound multipliers."""
+    J, qd, locked, lim = _many_steps()
+
+    def zero_with_multipliers(problem):
+        z = daqp(backend.calls[0]["problem"]).z_box[: problem.q.shape[0]]  # DAQP's, of stage 1's problem
+        return make_solution(problem, _zeros(problem), True, "stage two", 4, z_box=z)
+
+    backend = Scripted(answering(_zeros), zero_with_multipliers)
+    res = ftqp.solve(J, qd, locked, lim, solver=backend, strict=True)
+    assert res.status is OPTIMAL and res.answered_by == "scripted" and len(backend.calls) == 2
+    assert res.attempts == (Attempt("scripted", "certified"),)
+    s1, s2 = res.stages
+    assert not s1.polished and s2.polished and s2.solver_called and s2.status == "stage two"
+    assert s2.steps <= activeset.POLISH_STEPS and s2.z_box is not None
+    _close(res.u, _optimum_full(J, qd, locked, lim))
+
+
+def test_under_strict_the_weighted_qp_is_polished_from_the_backends_multipliers():
+    J, qd, locked, lim = _many_steps()
+    H, J_H, b = _split(J, qd, locked)
+    lam = 1e-3 * np.linalg.norm(J_H, 2) ** 2
+    prob = ftqp.build(J, qd, locked, lim, method="weighted", lam=lam)
+    ref = _weighted_optimum(J_H, b, prob.lb, prob.ub, lam)
+
+    def zero_with_multipliers(problem):
+        return make_solution(problem, _zeros(problem), True, "solved", 3, z_box=daqp(problem).z_box)
+
+    res = ftqp.solve(J, qd, locked, lim, solver=Scripted(zero_with_multipliers), method="weighted", lam=lam,
+                     strict=True)
+    assert res.status is OPTIMAL and res.answered_by == "scripted" and res.stages[0].polished
+    _close(res.u[H], ref)
+    cold = ftqp.solve(J, qd, locked, lim, solver=Scripted(answering(_zeros)), method="weighted", lam=lam,
+                      strict=True)  # no multipliers: too far from 0 for strict's steps
+    assert cold.status is UNCERTIFIED and cold.answered_by == "scripted"
+
+
 def test_stage_1_gets_the_warm_start_and_the_documented_problem():
     J, qd, locked, lim = _fault(4)
     H, J_H, b = _split(J, qd, locked)
@@ -359,6 +396,10 @@ def test_the_weighted_qp_is_scipys_bounded_least_squares(solver):
     assert res.answered_by == ("ftqp" if solver == "failing" else "scripted")
     assert res.attempts[-1] == Attempt("ftqp" if solver == "failing" else "scripted", "certified")
     s1 = res.stages[0]
+    assert s1.solver_called == (solver == "daqp") and s1.found == (solver == "daqp")
+    if solver == "daqp":
+        assert s1.status == "optimal" and 0.0 < s1.solve_time < res.solve_time
+        _close(s1.x[:5], res.u[H])
     w = J_H @ res.u[H] - b
     act = np.array([{None: 0, "lower": -1, "upper": 1}[res.active[k]] for k in H])
     assert np.any(act != 0) and np.any(act == 0)
@@ -385,7 +426,10 @@ def test_the_weighted_qp_unpolished_falls_back_or_is_returned_under_strict():
     strict = ftqp.solve(J, qd, locked, lim, solver=backend, method="weighted", lam=lam, polish=False, strict=True)
     assert strict.status is UNCERTIFIED and strict.attempts == (Attempt("scripted", "not certified"),)
     assert strict.answered_by == "scripted" and [s.name for s in strict.stages] == ["weighted"]
-    assert not strict.stages[0].polished
+    s1 = strict.stages[0]
+    assert not s1.polished and s1.solver_called and s1.status == "solved" and s1.iterations == 7
+    assert 0.0 < s1.solve_time < strict.solve_time
+    np.testing.assert_array_equal(s1.x[:5], strict.u[H])
     u = strict.u[H]
     assert np.all(np.abs(u) <= d) and u[k] == np.sign(ref[k]) * d
     _close(u, ref)  # DAQP's answer, clipped back onto the bound it was pushed past
