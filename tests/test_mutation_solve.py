@@ -236,7 +236,11 @@ def test_under_strict_stage_2_is_polished_from_the_backends_multipliers():
     s1, s2 = res.stages
     assert not s1.polished and s2.polished and s2.solver_called and s2.status == "stage two"
     assert s2.steps <= activeset.POLISH_STEPS and s2.z_box is not None
-    _close(res.u, _optimum_full(J, qd, locked, lim))
+    u_ref = _optimum_full(J, qd, locked, lim)
+    _close(res.u, u_ref)
+    d = 0.02 * VEL
+    assert res.active == [None if k in locked else ("upper" if u >= d * (1 - 1e-9) else
+                          ("lower" if u <= -d * (1 - 1e-9) else None)) for k, u in enumerate(u_ref)]
 
 
 def test_under_strict_the_weighted_qp_is_polished_from_the_backends_multipliers():
@@ -302,6 +306,7 @@ def test_unpolished_stages_get_the_certificates_verdict():
     backend = Scripted(warm_start=True)
     res = ftqp.solve(J, qd, locked, lim, solver=backend, polish=False)
     assert res.status is OPTIMAL and res.attempts == (Attempt("scripted", "certified"),)
+    assert [s.name for s in res.stages] == ["stage1", "stage2"]
     assert res.answered_by == "scripted" and not res.polished
     _close(res.u, u_ref)
     d = 0.3 * VEL
@@ -345,6 +350,10 @@ def test_a_failed_stage_2_falls_back_or_raises_under_strict():
     assert res.attempts == (Attempt("scripted", "failed on stage 2: stage two broke"), Attempt("ftqp", "certified"))
     assert res.answered_by == "ftqp" and [s.name for s in res.stages] == ["stage1", "stage2"]
     _close(res.u, _optimum_full(J, qd, locked, lim))
+    s2 = res.stages[1]  # the fallback's stage 2: its certified point, no solver call
+    assert s2.solve_time == 0.0 and not s2.solver_called and s2.polished
+    np.testing.assert_array_equal(s2.x, res.u_healthy)
+    np.testing.assert_allclose(s2.problem.b, res.problem.J_H @ s2.x, rtol=1e-12, atol=1e-15)
     with pytest.raises(SolverError, match=r"^scripted failed on stage 2: stage two broke$"):
         ftqp.solve(J, qd, locked, lim, solver=Scripted(daqp, failing("stage two broke")), fast_path=False,
                    polish=False, strict=True)
