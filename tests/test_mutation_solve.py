@@ -263,25 +263,45 @@ def test_under_strict_the_weighted_qp_is_polished_from_the_backends_multipliers(
 
 
 def test_stage_1_gets_the_warm_start_and_the_documented_problem():
-    J, qd, locked, lim = _fault(4)
+    J, qd, locked, _ = _fault(4)
+    big = 2.0**20  # velocities far from 1, so that the velocity scale is not 1
+    qd *= big
+    lim = ftqp.Limits(dqd_max=0.3 * VEL * big)
     H, J_H, b = _split(J, qd, locked)
     h, m = len(H), 3
     u_ref = _optimum_full(J, qd, locked, lim)
     for warm in (True, False):
         backend = Scripted(warm_start=warm)
-        res = ftqp.solve(J, qd, locked, lim, solver=backend, fast_path=False, initvals=u_ref + 0.01 * VEL)
-        _close(res.u, u_ref)
+        res = ftqp.solve(J, qd, locked, lim, solver=backend, fast_path=False, initvals=u_ref + 0.01 * VEL * big)
+        _close(res.u, u_ref, VEL * big)
+        assert res.stages[0].solver_called and 0.0 < res.stages[0].solve_time < res.solve_time
         p, x0 = backend.calls[0]["problem"], backend.calls[0]["initvals"]
         s = Scaling.of(J_H, b, res.problem.lb, res.problem.ub)
+        assert s.velocity != 1.0
         np.testing.assert_allclose(p.A, np.hstack([J_H / s.jacobian, -np.eye(m)]), rtol=1e-15, atol=0)
         np.testing.assert_allclose(p.b, b / (s.jacobian * s.velocity), rtol=1e-15, atol=0)
         np.testing.assert_array_equal(p.lb, np.concatenate([res.problem.lb / s.velocity, np.full(m, -np.inf)]))
         if not warm:
             assert x0 is None
             continue
-        np.testing.assert_allclose(x0[:h] * s.velocity, u_ref[H] + 0.01 * VEL, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(x0[:h] * s.velocity, u_ref[H] + 0.01 * VEL * big, rtol=1e-14, atol=0)
         np.testing.assert_allclose(x0[h:], p.A[:, :h] @ x0[:h] - p.b, rtol=0, atol=1e-14)
     assert backend.calls[0]["verbose"] is False and backend.calls[0]["time_limit"] is None
+
+
+@pytest.mark.parametrize("solver", ["scripted", "failing"])
+def test_a_fault_that_loses_nothing_but_whose_limits_push(solver):
+    """``b = 0`` (the scale comes from the bounds): a joint below its velocity floor must be pushed up."""
+    J, qd, locked, _ = _fault(16)
+    qd[locked] = 0.0
+    qd_min = np.full(6, -10 * VEL)
+    qd_min[3] = qd[3] + 0.5 * VEL  # joint 4 must speed up by 0.5 VEL
+    lim = ftqp.Limits(qd_min=qd_min, qd_max=np.full(6, 10 * VEL))
+    backend = Scripted() if solver == "scripted" else Scripted(failing())
+    res = ftqp.solve(J, qd, locked, lim, solver=backend)
+    assert res.status is OPTIMAL and not res.fast_path
+    _close(res.u, _optimum_full(J, qd, locked, lim))
+    assert res.u[3] == pytest.approx(0.5 * VEL) and res.active[3] == "lower"
 
 
 def test_a_bad_warm_start_is_a_shape_error_for_every_backend():
