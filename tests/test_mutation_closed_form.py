@@ -169,10 +169,13 @@ def test_a_jacobian_near_overflow_keeps_the_callers_rtol(method):
     V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
     A = U[:, :2] @ np.diag([1.0, 1e-3]) @ V[:, :2].T  # 3 x 3 of rank 2, sigma_2 / sigma_1 = 1e-3
     J = np.hstack([A, [[0.5], [-0.25], [0.125]]])
+    J /= np.abs(J).max()  # entries at most 1, ||J_H||_2 = 1 / max|A| above 1.06
+    A = J[:, :3]
+    assert np.linalg.norm(A, 2) > 1.8 / 1.7
     qd = np.array([0.0, 0.0, 0.0, 0.5])
     b = J[:, 3] * qd[3]
     for rtol in (1e-2, 1e-5):
-        res = ftqp.closed_form(J * 2.0**1020, qd, [3], method=method, rtol=rtol)
+        res = ftqp.closed_form(J * 1.7e308, qd, [3], method=method, rtol=rtol)  # ||J_H||_2 beyond 1.8e308
         assert res.rank == (1 if rtol == 1e-2 else 2)
         # The answer at scale 1 (to rounding: LAPACK scales by its own rules), and for the SVD numpy's truncated pinv.
         np.testing.assert_allclose(res.u, ftqp.closed_form(J, qd, [3], method=method, rtol=rtol).u, rtol=1e-9)

@@ -388,3 +388,9 @@ def test_a_complex_limit_is_named_with_its_values():
     with pytest.raises(LimitsError) as info:
         ftqp.Limits(qd_max=[1 + 2j, 1])
     assert str(info.value) == "qd_max must be real, got complex values [(1+2j), 1]"
+
+
+def test_a_non_numeric_limit_is_named_with_its_value():
+    with pytest.raises(LimitsError) as info:
+        ftqp.Limits(qd_max="fast")
+    assert str(info.value) == "qd_max must be a number or a numeric vector, got 'fast'"
