@@ -6,6 +6,7 @@ that names the argument, before numpy gets a chance to fail deep inside.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from numbers import Integral
 
@@ -42,9 +43,18 @@ def as_float_array(value, name: str, ndim: int | None = None) -> np.ndarray:
         raise ShapeError(f"{name} must be a numeric array, got {brief(value)}") from exc
     if ndim is not None and arr.ndim != ndim:
         raise ShapeError(f"{name} must be {ndim}-D, got shape {arr.shape}")
-    if not np.isfinite(arr).all():  # the method: np.all's dispatch costs more than the check at this size
+    if not _all_finite(arr):
         raise NonFiniteError(f"{name} contains NaN or inf")
     return arr
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """Whether every entry of a float array is finite."""
+    # A small array's sum on Python floats is finite only if every entry is (a NaN or inf propagates; an overflow
+    # to inf only sends it to the entrywise check): cheaper than numpy's check at a Jacobian's size.
+    if arr.size <= 64 and math.isfinite(sum(arr.ravel().tolist())):
+        return True
+    return bool(np.isfinite(arr).all())
 
 
 def as_mask(value, name: str) -> np.ndarray:

@@ -50,7 +50,7 @@ def default_rtol(m: int, n_healthy: int) -> float:
 
 def safe_norm(x: np.ndarray) -> float:
     """``||x||_2`` (Frobenius for a matrix) by ``math.hypot``, which neither overflows nor underflows."""
-    return math.hypot(*np.ravel(x).tolist())
+    return math.hypot(*(x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist())
 
 
 def check_rtol(rtol) -> float:

@@ -400,7 +400,7 @@ class Limits:
         ub = hi - v
         np.minimum(ub, dq, out=ub)
         bad = lb > ub  # pragma: no mutate (equivalent: settling a joint with lb == ub gives the same bounds)
-        if not bad.any():
+        if True not in bad.tolist():  # on Python booleans: ndarray.any costs more at these sizes
             return lb, ub, ()
         # Only where the plain intersection is empty does the priority order matter.
         index = range(self.n) if joints is None else joints

@@ -59,7 +59,7 @@ import numpy as np
 
 from ..closed_form import default_rtol
 from .linalg import Face
-from .multipliers import DUAL_RTOL, _amax, _max_abs, multipliers, stage1, stage2, weighted_check
+from .multipliers import DUAL_RTOL, SMALL, _amax, _max_abs, multipliers, stage1, stage2, weighted_check
 
 FEAS_RTOL = 1e-10
 """Tolerance on the bounds, relative to ``1 + max|u|`` (normalised units)."""
@@ -132,9 +132,16 @@ def guess_active(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, z_box: np.ndarra
     With ``z_box`` (the solver's bound multipliers), a clearly nonzero
     multiplier also marks its bound active, whatever the distance.
     """
-    tol = GUESS_RTOL * (1.0 + float(_amax(np.abs(u))))
-    act = (u >= ub - tol).astype(np.int8)
-    act -= u <= lb + tol
+    if u.shape[0] <= SMALL:
+        # On Python floats: the same comparisons in fewer numpy calls, which cost more than the work at these sizes.
+        values = u.tolist()
+        tol = GUESS_RTOL * (1.0 + max(map(abs, values)))
+        bounds = zip(values, lb.tolist(), ub.tolist(), strict=True)
+        act = np.array([(x >= hi - tol) - (x <= lo + tol) for x, lo, hi in bounds], dtype=np.int8)
+    else:
+        tol = GUESS_RTOL * (1.0 + _max_abs(u))
+        act = (u >= ub - tol).astype(np.int8)
+        act -= u <= lb + tol
     if z_box is not None and z_box.shape[0] >= u.shape[0]:
         z = z_box[: u.shape[0]]
         big = 1e-6 * max(_max_abs(z), 1e-300)
@@ -186,8 +193,13 @@ def _start(u0: np.ndarray | None, act: np.ndarray, lb: np.ndarray, ub: np.ndarra
 
 def _leaves_box(p: np.ndarray, pr: _Problem) -> bool:
     """Whether a free joint of the face's optimum ``p`` is outside its bounds (beyond ``FEAS_RTOL``)."""
-    tol = FEAS_RTOL * (1.0 + float(_amax(np.abs(p))))
-    return float(_amax(pr.lb - p)) > tol or float(_amax(p - pr.ub)) > tol
+    if p.shape[0] <= SMALL:
+        values = p.tolist()
+        tol = FEAS_RTOL * (1.0 + max(map(abs, values)))
+        bounds = zip(values, pr.lb.tolist(), pr.ub.tolist(), strict=True)
+        return any(lo - x > tol or x - hi > tol for x, lo, hi in bounds)
+    tol = FEAS_RTOL * (1.0 + _max_abs(p))
+    return _amax(pr.lb - p) > tol or _amax(p - pr.ub) > tol
 
 
 def _target(x: np.ndarray, p: np.ndarray, face: Face, pr: _Problem, act: np.ndarray) -> np.ndarray:
@@ -206,7 +218,7 @@ def _target(x: np.ndarray, p: np.ndarray, face: Face, pr: _Problem, act: np.ndar
     near[free] += face.solve(r)
     w_x = math.sqrt(float(r.dot(r)))
     w_near = pr.J.dot(near) - pr.b
-    if math.sqrt(float(w_near.dot(w_near))) < w_x - FEAS_RTOL * (pr.b_norm + pr.scale * float(_amax(np.abs(x)))):
+    if math.sqrt(float(w_near.dot(w_near))) < w_x - FEAS_RTOL * (pr.b_norm + pr.scale * _max_abs(x)):
         return near
     return p
 

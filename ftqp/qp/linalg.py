@@ -55,6 +55,10 @@ def _well_conditioned(G: np.ndarray, L: np.ndarray, scale: float) -> bool:
     return lower * GRAM_COND_LIMIT > max(tr, scale * scale)
 
 
+_ONE = np.ones((1, 1))
+_ONE.setflags(write=False)
+
+
 class Face:
     """Factorisation of the free columns ``J_F`` (m x k) of the reduced Jacobian.
 
@@ -94,6 +98,9 @@ class Face:
                 self.chol = L
                 self.rank = min(m, k)
                 return
+        if k == 1:
+            self._column(J_F, scale)
+            return
         U, s, Vt = thin_svd(J_F)
         tol = default_rtol(m, k) * max(float(s[0]), scale)
         r = int(np.count_nonzero(s > tol))
@@ -102,6 +109,16 @@ class Face:
             self.U, self.s, self.Vt = U, s, Vt
         else:
             self.U, self.s, self.Vt = U[:, :r], s[:r], Vt[:r]
+
+    def _column(self, J_F: np.ndarray, scale: float) -> None:
+        """The SVD of a single column ``j``: ``U = j / ||j||``, ``s = ||j||``, ``Vt = 1`` (LAPACK's costs more here)."""
+        norm = math.hypot(*J_F.ravel().tolist())
+        if norm > default_rtol(*J_F.shape) * max(norm, scale):
+            self.rank = 1
+            self.U, self.s, self.Vt = J_F / norm, np.array([norm]), _ONE
+        else:
+            self.rank = 0
+            self.U, self.s, self.Vt = J_F[:, :0], _ONE[0, :0], _ONE[:0]
 
     def _gram_solve(self, rhs: np.ndarray) -> np.ndarray:
         return dpotrs(self.chol, rhs, lower=1)[0]

@@ -38,16 +38,34 @@ def _mask(value: bool, n: int) -> np.ndarray:
     return base[:n] if n <= base.shape[0] else np.full(n, value)
 
 
-_amax = np.maximum.reduce
-"""``max`` of a non-empty array without ``ndarray.max``'s Python wrapper (this is the hot path)."""
+SMALL = 32
+"""Up to this length a vector's maximum is taken on Python floats: a numpy reduction costs more at these sizes."""
 
-_all = np.logical_and.reduce
-"""``all`` without ``ndarray.all``'s Python wrapper."""
+
+def _amax(x: np.ndarray) -> float:
+    """``max`` of a non-empty vector of finite numbers."""
+    if x.shape[0] > SMALL:
+        return float(np.maximum.reduce(x))
+    return max(x.tolist())
+
+
+def _amin(x: np.ndarray) -> float:
+    """``min`` of a non-empty vector of finite numbers."""
+    if x.shape[0] > SMALL:
+        return float(np.minimum.reduce(x))
+    return min(x.tolist())
+
+
+def _all(x: np.ndarray) -> bool:
+    """Whether every entry of a boolean vector is True (True for an empty one)."""
+    if x.shape[0] > SMALL:
+        return bool(np.logical_and.reduce(x))
+    return False not in x.tolist()
 
 
 def _max_abs(x: np.ndarray) -> float:
     """``max|x|`` of a non-empty ``x``."""
-    return float(_amax(np.abs(x)))
+    return _amax(np.abs(x))
 
 
 def compensation(face: Face, J_A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +90,7 @@ def stage1(pr, u, act, w, face, held, frozen):
     """
     # Relative to the jump's scale ||b||, plus the rounding of w = J u - b (a few eps of sum |J_ij u_j|): a
     # tolerance proportional to ||J|| max|u| would be loose where large opposing motions cancel.
-    tol1 = max(DUAL_RTOL * pr.b_norm + pr.noise * pr.scale * float(_amax(np.abs(u))), 1e-300)
+    tol1 = max(DUAL_RTOL * pr.b_norm + pr.noise * pr.scale * _max_abs(u), 1e-300)
     w_norm = math.sqrt(float(w.dot(w)))
     act_A = act[held]
     if w_norm <= tol1 or act_A.size == 0:
@@ -82,7 +100,7 @@ def stage1(pr, u, act, w, face, held, frozen):
     signed = act_A * g[held]
     # Since d_i <= ||j_i|| <= ||J_H||_F and |g_i| <= d_i ||w||, a raw multiplier of the right sign and beyond
     # this bound has a normalised one of the right sign beyond tol1, on an independent direction.
-    if float(_amax(signed)) < -max(tol1 * pr.scale, pr.rank_tol * w_norm) * 4.0:
+    if _amax(signed) < -max(tol1 * pr.scale, pr.rank_tol * w_norm) * 4.0:
         return None, g, _mask(True, act_A.shape[0]), None, None, 0.0
     free = ~held
     P, d = compensation(face, pr.J[:, held])
@@ -96,7 +114,7 @@ def stage1(pr, u, act, w, face, held, frozen):
         wrong[frozen[held]] = 0.0
     if pr.pinned is not None:
         wrong[pr.pinned[held]] = 0.0
-    worst = float(wrong.max())
+    worst = _amax(wrong)
     release = int(np.flatnonzero(held)[int(np.argmax(wrong))]) if worst > tol1 else None
     strong = independent & (act_A * mu < -tol1)
     return release, g, strong, P, d, worst / tol1
@@ -122,7 +140,7 @@ def stage2(pr, u, act, held, face, strong, P, d, frozen):
     act_A = act[held]
     weak = ~strong
     z_A = -(u[held] + pr.J[:, held].T.dot(nu))
-    tol2 = DUAL_RTOL * (1.0 + float(_amax(np.abs(u))))
+    tol2 = DUAL_RTOL * (1.0 + _max_abs(u))
     wrong = np.maximum(-act_A * z_A, 0.0)
     wrong[strong] = 0.0
     if _amax(wrong) > tol2:
@@ -140,7 +158,7 @@ def stage2(pr, u, act, held, face, strong, P, d, frozen):
                 nu = nu + shifted
                 z_A = z_A - pr.J[:, held].T.dot(shifted)
                 wrong = np.where(weak, np.maximum(-act_A * z_A, 0.0) / norm, 0.0)
-    worst = float(_amax(wrong))
+    worst = _amax(wrong)
     release = int(np.flatnonzero(held)[int(np.argmax(wrong))]) if worst > tol2 else None
     return release, nu, z_A, worst / tol2
 

@@ -20,6 +20,7 @@ from ..backends.base import Backend, iterations_of, status_of
 from ..closed_form import safe_norm
 from ..errors import SolverError
 from . import activeset
+from .multipliers import _amax, _amin
 from .problem import QPProblem
 from .result import Attempt, QPResult, StageResult, Status
 from .scaling import Scaling
@@ -59,10 +60,9 @@ class Run:
 
     def backend_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lb, ub = self.lb, self.ub
-        # The ufuncs' reduce, not ndarray.min/max, whose Python wrappers cost more than the reduction here.
-        if lb.size and np.minimum.reduce(lb) < -FAR_BOUND:
+        if lb.size and _amin(lb) < -FAR_BOUND:
             lb = np.where(lb < -FAR_BOUND, -np.inf, lb)
-        if ub.size and np.maximum.reduce(ub) > FAR_BOUND:
+        if ub.size and _amax(ub) > FAR_BOUND:
             ub = np.where(ub > FAR_BOUND, np.inf, ub)
         return lb, ub
 

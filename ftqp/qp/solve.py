@@ -12,6 +12,7 @@ certified, ftqp's active-set method answers from a cold start (unless
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -27,8 +28,16 @@ from .records import HIERARCHICAL, SETTLED, Run, make_result, stage1_record, sta
 from .result import Attempt, QPResult, Status
 from .scaling import Scaling
 
-_all = np.logical_and.reduce
-"""``all`` without ``ndarray.all``'s Python wrapper (the hot path)."""
+
+def _inside(u: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
+    """Whether ``lb <= u <= ub`` holds everywhere (False where ``u`` is NaN)."""
+    # On Python booleans: a numpy reduction costs more than the comparisons at these sizes.
+    return False not in ((u >= lb) & (u <= ub)).tolist()
+
+
+def _finite(x: np.ndarray) -> bool:
+    """Whether every entry of ``x`` is finite (a sum of squares beyond 1e308 counts as not: then no answer)."""
+    return math.isfinite(float(x.dot(x)))
 
 def _check_time_limit(time_limit) -> float | None:
     if time_limit is None:
@@ -45,7 +54,7 @@ def _check_time_limit(time_limit) -> float | None:
 def _fast_path(run: Run) -> QPResult | None:
     """The closed form ``pinv(J_H) b`` (Eq. 56), when it lies within the bounds: the exact lexicographic optimum."""
     u_n = Face(run.J, 0.0).solve(run.b)
-    if _all(u_n >= run.lb) and _all(u_n <= run.ub):
+    if _inside(u_n, run.lb, run.ub):
         u = run.u(u_n)
         return make_result(run, u, run.prob.active(u), Status.OPTIMAL, (), (), "closed form", fast=True)
     return None
@@ -86,7 +95,7 @@ def _hierarchical(run: Run, attempts: list[Attempt]) -> QPResult | None:
     t = time.perf_counter()
     out = run.backend.solve_lexicographic(run.J, run.b, lb, ub, verbose=run.verbose, time_limit=run.time_limit)
     elapsed = time.perf_counter() - t
-    if not out.found or out.x is None or not _all(np.isfinite(out.x)):
+    if not out.found or out.x is None or not _finite(out.x):
         attempts.append(Attempt(run.backend.name, f"failed on both stages in one call: {status_of(out)}"))
         return None
     x = out.x[: run.J.shape[1]]
