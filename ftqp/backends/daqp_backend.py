@@ -98,15 +98,12 @@ class DAQPBackend(Backend):
         import daqp
 
         m, h = J_H.shape
-        rows, bupper, blower, sense, levels = self._hierarchy(h, m)
+        rows, w_upper, w_lower, zeros, sense, levels = self._hierarchy(h, m)
         rows = rows.copy()
         rows[:m, :h] = J_H
-        bupper = bupper.copy()
-        blower = blower.copy()
-        np.minimum(ub, 1e30, out=bupper[:h])
-        np.maximum(lb, -1e30, out=blower[:h])
-        bupper[h + m : h + 2 * m] = b
-        blower[h + m : h + 2 * m] = b
+        # Simple bounds (u, then the free w), the equalities J_H u - w = b, the soft rows w = 0.
+        bupper = np.concatenate((np.minimum(ub, 1e30), w_upper, b, zeros))
+        blower = np.concatenate((np.maximum(lb, -1e30), w_lower, b, zeros))
         settings = self.settings if time_limit is None else {**self.settings, "time_limit": float(time_limit)}
         x, _fval, exitflag, info = daqp.solve(None, None, rows, bupper, blower, sense.copy(), levels, **settings)
         found = exitflag > 0
@@ -117,22 +114,19 @@ class DAQPBackend(Backend):
     def _hierarchy(self, h: int, m: int):
         """The constant parts of :meth:`solve_lexicographic`'s problem for a shape, built once.
 
-        Rows ``[[0, -I], [0, I]]`` (``J_H`` goes in the zero block), bounds
-        with the ``w`` box and the soft rows' zeros, senses (equalities for
-        ``J_H u - w = b``) and break points ``[h + 2m, h + 3m]``.
+        Rows ``[[0, -I], [0, I]]`` (``J_H`` goes in the zero block), the
+        ``w`` box (DAQP's infinity), the soft rows' zeros, senses
+        (equalities for ``J_H u - w = b``) and break points ``[h + 2m, h + 3m]``.
         """
         cached = self._levels.get((h, m))
         if cached is None:
             rows = np.zeros((2 * m, h + m))
             rows[:m, h:] = -np.eye(m)
             rows[m:, h:] = np.eye(m)
-            bupper = np.zeros(h + 3 * m)
-            bupper[h : h + m] = 1e30
-            blower = -bupper
             sense = np.zeros(h + 3 * m, dtype=c_int)
             sense[h + m : h + 2 * m] = 5
             levels = np.array([h + 2 * m, h + 3 * m], dtype=c_int)
-            cached = (rows, bupper, blower, sense, levels)
+            cached = (rows, np.full(m, 1e30), np.full(m, -1e30), np.zeros(m), sense, levels)
             if len(self._levels) < 256:
                 self._levels[(h, m)] = cached
         return cached
