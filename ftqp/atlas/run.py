@@ -205,7 +205,7 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
         The store (a directory). An existing store of the same atlas is resumed;
         one of another atlas is refused unless ``overwrite``.
     samples : int
-        Number of configurations (the grid sampler rounds it down to ``k**n``).
+        Number of configurations (the grid sampler rounds it down to ``k**n``, and needs ``2**n`` at least).
     task : Task, optional
         Measures, fault-set size, task rows...; or give its fields as keywords
         (``measures=..., max_faults=..., rows=...``).

@@ -24,17 +24,28 @@ class Sampler(str, Enum):
     SOBOL = "sobol"
     """A scrambled Sobol' sequence within the joint limits (scipy.stats.qmc)."""
     GRID = "grid"
-    """A regular grid of ``k`` values per joint, ``k**n`` configurations, for planar arms."""
+    """A regular grid of ``k`` values per joint, the largest with ``k**n <= samples`` (``k >= 2``), for planar arms."""
 
 
 def grid_size(samples: int, n: int) -> int:
-    """Values per joint of the largest grid with at most ``samples`` points (at least 2)."""
-    k = int(np.floor(samples ** (1.0 / n) + 1e-9))
-    return max(k, 2)
+    """Values per joint ``k`` of the largest grid with at most ``samples`` points: ``k**n <= samples < (k+1)**n``.
+
+    Raises :class:`ftqp.errors.InputError` when ``samples < 2**n``: a grid needs two values per joint.
+    """
+    if samples < 2**n:
+        raise InputError(f"the grid sampler needs at least 2**{n} = {2**n} samples for an arm of {n} joints "
+                         f"(two values per joint), got {samples}; use sobol or uniform for fewer")
+    k = round(samples ** (1.0 / n))
+    while k**n > samples:  # the float root can be a little off either way: settle in integers
+        k -= 1
+    while (k + 1) ** n <= samples:
+        k += 1
+    return k
 
 
 def sample_count(sampler: Sampler, samples: int, n: int) -> int:
-    """Number of configurations the sampler produces for ``samples`` requested."""
+    """Number of configurations the sampler produces for ``samples`` requested: ``samples``, or the grid's ``k**n``
+    rounded down (:func:`grid_size`)."""
     if samples < 1:
         raise InputError(f"the number of samples must be at least 1, got {samples}")
     if sampler is Sampler.GRID:
@@ -51,7 +62,7 @@ def sample(sampler: Sampler, arm, samples: int, seed: int, start: int, stop: int
     arm :
         Any arm with ``n`` and optional ``q_min``, ``q_max``.
     samples : int
-        Requested size of the whole sequence (the grid rounds it, see :func:`sample_count`).
+        Requested size of the whole sequence (the grid rounds it down, :func:`grid_size`).
     seed : int
         Seed of the uniform draws and of the Sobol' scrambling.
     start, stop : int
