@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> Path:
     out_dir = args.out or (DEFAULT_OUT / "quick" if quick else DEFAULT_OUT)
     check_output_dir(out_dir)
     skip = set(args.skip)
+    time_limit = getattr(args, "time_limit", bench_command.TIME_LIMIT_S)
     _, available = solver_run.api()
     solvers = list(available()) if args.solvers is None else [registry.check(s) for s in args.solvers]
 
@@ -65,13 +66,15 @@ def run(args: argparse.Namespace) -> Path:
         say(f"solver comparison: {len(solvers)} backends x {len(probs)} problems x {len(settings)} settings "
             "x cold/warm")
         rows = solver_run.run_solvers(probs, solvers, settings=settings, repeats=repeats,
-                                      progress=not args.no_progress)
+                                      progress=not args.no_progress, time_limit_s=time_limit)
         summary = solver_run.summarise(rows, TIME_LIMIT_US)
     sim = None if "simulation" in skip else _simulation(quick)
     command = "ftqp bench" + (" --quick" if quick else "") + ("" if args.solvers is None else
                                                                " --solvers " + " ".join(solvers))
     if arms is not None:
         command += " --arm " + " ".join(args.arm) + ("" if args.tip is None else f" --tip {args.tip}")
+    if time_limit != bench_command.TIME_LIMIT_S:
+        command += f" --time-limit {time_limit:g}"
     path = report.write_report(
         Path(out_dir),
         command=command,

@@ -164,7 +164,8 @@ def plot_time_vs_joints(rows: list[dict], path: Path, setting: str = "polished",
     ax.set_xticks(ns)
     if highest > 0:
         # Whole decades around the data, so that the fastest line sits above the lowest labelled tick.
-        ax.set_ylim(10.0 ** np.floor(np.log10(lowest)), 10.0 ** np.ceil(np.log10(highest)))
+        low, high = np.floor(np.log10(lowest)), np.ceil(np.log10(highest))
+        ax.set_ylim(10.0**low, 10.0 ** max(high, low + 1))  # one decade at least: every time equal, on a decade
     by_n = {n: list(dict.fromkeys(r["family"] for r in sel if r["n"] == n)) for n in ns}
     ax.set_xlabel("number of joints n (" + "; ".join(f"{n}: {', '.join(f)}" for n, f in by_n.items()) + ")",
                   fontsize=8)

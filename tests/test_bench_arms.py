@@ -79,16 +79,19 @@ def test_default_arms_are_the_panda_iiwa7_and_pa10():
 
 
 def test_bench_command_on_urdf_arms(tmp_path):
-    """`ftqp bench --quick --arm gen3 urdf:PATH --tip tool0`: every solve certified and successful, no NaN."""
+    """`ftqp bench --quick --arm gen3 urdf:PATH --tip tool0`: every solve certified and successful, no NaN.
+
+    The per-problem time limit (a guard against runaway solvers, 10 s by default) is raised: on a loaded machine a
+    daqp solve is not a runaway, and a timeout here would be the machine's, not ftqp's."""
     ur5 = models.ROBOTS["ur5"].file()
     out = tmp_path / "bench"
     argv = ["bench", "--quick", "--arm", "gen3", f"urdf:{ur5}", "--tip", "tool0", "--solvers", "daqp", "--skip",
-            "throughput", "overhead", "simulation", "--no-progress", "--out", str(out)]
+            "throughput", "overhead", "simulation", "--no-progress", "--time-limit", "600", "--out", str(out)]
     assert main(argv) == 0
     urdf_name = models.load(f"urdf:{ur5}", tip="tool0").name
     text = (out / "REPORT.md").read_text()
     assert f"ftqp bench --quick --solvers daqp --arm gen3 urdf:{ur5} --tip tool0" in text
-    assert "Every solve succeeded." in text
+    assert "Every solve succeeded." in text and "--time-limit 600" in text
     with gzip.open(out / "results.csv.gz", "rt", newline="") as f:
         rows = list(csv.DictReader(f))
     assert {"gen3", urdf_name, "near_singular", "paper_planar5", "snake20"} <= {r["family"] for r in rows}

@@ -16,6 +16,9 @@ from pathlib import Path
 from .. import models
 from ..errors import InputError
 
+TIME_LIMIT_S = 10.0
+"""Default of ``--time-limit``: seconds per problem and backend before the solver comparison gives up on it."""
+
 SKIPPABLE = ("throughput", "overhead", "solvers", "simulation")
 """Parts of the benchmark that ``--skip`` can leave out."""
 
@@ -35,6 +38,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds above 0, got {text}")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The benchmark's options (shared by ``ftqp bench`` and ``python -m benchmarks``)."""
     p.add_argument("--quick", action="store_true",
@@ -48,6 +61,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="backends to compare (names of ftqp.solvers(); default all)")
     p.add_argument("--repeats", type=_positive_int, default=None,
                    help="timed calls per problem (default 3; 1 with --quick)")
+    p.add_argument("--time-limit", type=_positive_seconds, default=TIME_LIMIT_S, metavar="SECONDS",
+                   help="wall time a backend may take on one problem of the solver comparison before it counts as a "
+                   f"timeout (a failure) and its process is restarted (default {TIME_LIMIT_S:g}; a guard against "
+                   "runaway solvers: raise it on a loaded machine)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--skip", nargs="+", default=(), choices=SKIPPABLE, help="parts to leave out")
     p.add_argument("--arm", nargs="+", metavar="ARM", default=None,
