@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from numbers import Integral
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from .errors import (
     JointIndexError,
     NonFiniteError,
     ShapeError,
+    UnknownNameError,
 )
 
 
@@ -135,3 +136,54 @@ def count(value, name: str, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
         raise InputError(f"{name} must be a whole number of at least {minimum}, got {brief(value)}")
     return int(value)
+
+
+def number(value, name: str, *, minimum: float | None = None, positive: bool = False, finite: bool = True) -> float:
+    """``value`` as a real number (no bool, string, complex or NaN): ``> 0`` if ``positive``, else ``>= minimum``."""
+    ok = isinstance(value, Real) and not isinstance(value, (bool, np.bool_)) and not math.isnan(value)
+    if ok and finite:
+        ok = math.isfinite(value)
+    if ok and positive:
+        ok = value > 0
+    if ok and minimum is not None:
+        ok = value >= minimum
+    if not ok:
+        want = "a positive" if positive else "a" if minimum is None else f"a >= {minimum:g}"
+        raise InputError(f"{name} must be {want} {'finite ' if finite else ''}number, got {brief(value)}")
+    return float(value)
+
+
+def as_bounds(value, name: str, length: int) -> np.ndarray:
+    """``value`` as a float vector of ``length`` (a scalar is broadcast) with no NaN; +-inf means no bound."""
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind == "c":
+            raise InputError(f"{name} must be real, got complex values")
+        arr = np.broadcast_to(arr.astype(float), (length,)) if arr.ndim == 0 else arr.astype(float)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise ShapeError(f"{name} must be a numeric array, got {brief(value)}") from exc
+    if arr.shape != (length,):
+        raise ShapeError(f"{name} must have shape ({length},), got {arr.shape}")
+    if np.isnan(arr).any():
+        raise NonFiniteError(f"{name} contains NaN")
+    return arr
+
+
+def check_arm(arm, name: str = "arm", needs: tuple[str, ...] = ("n", "jacobian", "pose_and_jacobian")) -> None:
+    """Refuse what is not an arm of the :class:`ftqp.arms.Arm` interface (a name, a number, a dict).
+
+    ``needs`` are the attributes the caller uses; ``n`` must be a positive whole number.
+    """
+    n = getattr(arm, "n", None)
+    if not all(hasattr(arm, a) for a in needs) or isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
+        raise InputError(f"{name} must be an arm of the ftqp.arms.Arm interface (e.g. ftqp.models.panda()), "
+                         f"got {brief(arm)}")
+
+
+def choice(value, name: str, choices) -> str:
+    """``value`` if it is one of the strings ``choices``, else an UnknownNameError listing them."""
+    if not isinstance(value, str) or value not in choices:
+        raise UnknownNameError(f"unknown {name} {brief(value)}; use one of {', '.join(map(str, choices))}")
+    return value

@@ -18,7 +18,8 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgesdd as _dgesdd
 
-from .errors import InputError, UnknownNameError
+from ._validation import as_float_array, as_vector
+from .errors import InputError, ShapeError, UnknownNameError
 from .fault import Fault, check_inputs, fault_sets
 
 STRATEGIES = ("compensate", "restart")
@@ -83,13 +84,30 @@ def thin_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def solve_pinv(J_H: np.ndarray, b: np.ndarray, rtol: float | None = None) -> tuple[np.ndarray, int]:
-    """Minimum-norm least-squares solution ``pinv(J_H) b`` by SVD, and the numerical rank.
+    """Minimum-norm least-squares solution ``pinv(J_H) b`` by SVD, and the numerical rank (Eq. 56's kernel).
 
     Singular values at or below ``rtol * sigma_max`` count as zero (default
-    :func:`default_rtol`). No input checks: this is the kernel of
-    :func:`closed_form` for callers in a loop (a controller, a simulation)
-    that have validated their arrays once. LAPACK's ``dgesdd`` is called
-    directly, which saves the Python overhead that ``numpy.linalg.svd``
+    :func:`default_rtol`). The inputs are checked (``J_H`` a finite ``m x h``
+    matrix, ``b`` a finite vector of length ``m``, ``rtol`` in [0, 1)):
+    :func:`pinv_kernel` is the same without the checks, for callers in a loop
+    that have validated their arrays once.
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        A malformed or non-finite ``J_H`` or ``b`` (``ShapeError``, ``NonFiniteError``), or a bad ``rtol``.
+    """
+    J_H = as_float_array(J_H, "J_H", ndim=2)
+    if 0 in J_H.shape:
+        raise ShapeError(f"J_H must have at least one row and one column, got shape {J_H.shape}")
+    b = as_vector(b, "b", J_H.shape[0])
+    return pinv_kernel(J_H, b, None if rtol is None else check_rtol(rtol))
+
+
+def pinv_kernel(J_H: np.ndarray, b: np.ndarray, rtol: float | None = None) -> tuple[np.ndarray, int]:
+    """:func:`solve_pinv` without input checks: the kernel of :func:`closed_form` and of the controllers.
+
+    LAPACK's ``dgesdd`` is called directly, which saves the Python overhead that ``numpy.linalg.svd``
     adds at this size.
     """
     if rtol is None:
@@ -98,7 +116,7 @@ def solve_pinv(J_H: np.ndarray, b: np.ndarray, rtol: float | None = None) -> tup
     if s.size and not s[0] < math.inf:
         # ||J_H|| beyond the floating-point range: the same answer from J_H and b scaled by a power of two (exact).
         c = math.ldexp(1.0, -math.frexp(float(np.max(np.abs(J_H))))[1])
-        return solve_pinv(J_H * c, b * c, rtol)
+        return pinv_kernel(J_H * c, b * c, rtol)
     # A zero J_H has s[0] = 0 and no s > 0: rank 0.
     rank = int(np.count_nonzero(s > rtol * s[0])) if s.size else 0
     u = Vt[:rank].T @ ((U[:, :rank].T @ b) / s[:rank])
@@ -266,7 +284,7 @@ def closed_form(
     S, H = list(fault.locked), list(fault.healthy)
     J_H = J[:, H]
     rtol = default_rtol(m, len(H)) if rtol is None else check_rtol(rtol)
-    solve = solve_pinv if method == "pinv" else solve_qr
+    solve = pinv_kernel if method == "pinv" else solve_qr
 
     with np.errstate(over="ignore"):  # products beyond the floating-point range are inf, as they should be
         xd = J @ qd

@@ -59,7 +59,7 @@ def _optional_limit(value, name: str, n: int) -> np.ndarray | None:
 def _position_limit(value, name: str, n: int, unbounded: float) -> np.ndarray | None:
     """A position limit that may be ``unbounded`` (-inf for ``q_min``, inf for ``q_max``) on a joint without one."""
     try:
-        arr = np.array(value, dtype=float)
+        arr = None if np.iscomplexobj(value) else np.array(value, dtype=float)
     except (TypeError, ValueError):
         arr = None
     if arr is None or arr.shape != (n,):

@@ -26,7 +26,7 @@ raises :class:`~ftqp.errors.InfeasibleBoundsError`.
 from __future__ import annotations
 
 import warnings
-from numbers import Integral
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -105,7 +105,23 @@ def braking_speed(d: np.ndarray, qdd_max: np.ndarray, dt: float) -> np.ndarray:
     acceleration step stops at once and only needs ``v dt <= d``. The bound
     is the larger of the two sufficient speeds, and tends to pink's
     ``sqrt(2 a d)`` as ``dt -> 0``.
+
+    ``d`` (rad or m, ``>= 0``) and ``qdd_max`` (``> 0``, finite) are numbers or vectors of one length, ``dt`` (s) a
+    positive number; anything else is a :class:`ftqp.errors.LimitsError`.
     """
+    d, a = _values(d, "d"), _values(qdd_max, "qdd_max", finite=True)
+    if d is None or a is None or (d.ndim and a.ndim and d.shape != a.shape):
+        raise LimitsError(f"d and qdd_max must be numbers or vectors of one length, got {brief(d)}, {brief(a)}")
+    if (d < 0).any():
+        raise LimitsError(f"d must be >= 0 (the distance to the limit), got {d[d < 0].tolist()}")
+    _check_positive(np.atleast_1d(a), "qdd_max")
+    if isinstance(dt, bool) or not isinstance(dt, Real) or not (np.isfinite(dt) and dt > 0):
+        raise LimitsError(f"dt must be a positive finite number of seconds, got {brief(dt)}")
+    return _braking_speed(d, a, dt)
+
+
+def _braking_speed(d: np.ndarray, qdd_max: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`braking_speed` without its checks (:class:`Limits` checked its arrays)."""
     return np.maximum(np.sqrt(2.0 * qdd_max * d) - 0.5 * qdd_max * dt, np.minimum(d / dt, qdd_max * dt))
 
 
@@ -266,8 +282,8 @@ class Limits:
             finite = np.isfinite(self.qdd_max)
             # inf * 0 would be NaN at a joint without an acceleration limit: no braking bound there.
             a = np.where(finite, self.qdd_max, 0.0)  # pragma: no mutate (equivalent: any finite filler)
-            brake_lo = np.where(finite, -braking_speed(np.maximum(self.q - self.q_min, 0.0), a, self.dt), -np.inf)
-            brake_hi = np.where(finite, braking_speed(np.maximum(self.q_max - self.q, 0.0), a, self.dt), np.inf)
+            brake_lo = np.where(finite, -_braking_speed(np.maximum(self.q - self.q_min, 0.0), a, self.dt), -np.inf)
+            brake_hi = np.where(finite, _braking_speed(np.maximum(self.q_max - self.q, 0.0), a, self.dt), np.inf)
             out["braking"] = (brake_lo, brake_hi)
         if np.isfinite(self.qd_min).any() or np.isfinite(self.qd_max).any():
             out["velocity"] = (self.qd_min, self.qd_max)

@@ -355,6 +355,8 @@ def load(spec: str, tip: str | None = None):
         return from_urdf(spec[len(URDF_PREFIX):], tip=tip)
     if tip is not None:
         raise InputError(f"--tip is for urdf:PATH arms; arm {spec!r} has its own end-effector frame")
+    if not isinstance(spec, str):
+        raise UnknownNameError(f"an arm is named by a string (ftqp models lists them), got {spec!r}")
     if spec in MODELS:
         return MODELS[spec]()
     if spec in ROBOTS:

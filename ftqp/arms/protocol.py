@@ -23,6 +23,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .._validation import check_arm
+
 
 @runtime_checkable
 class Arm(Protocol):
@@ -81,6 +83,7 @@ def joint_box(arm) -> tuple[np.ndarray, np.ndarray]:
     the joint once. Random configurations of the tests, the benchmark's problem
     families and the atlas's samplers are drawn from this box.
     """
+    check_arm(arm, needs=("n",))
     n = arm.n
     lo = getattr(arm, "q_min", None)
     hi = getattr(arm, "q_max", None)

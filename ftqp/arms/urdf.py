@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import as_float_array, brief
 from ..errors import LimitsError, MissingExtraError, ModelError, ShapeError, UnknownNameError
 from ..kinematics import FRAMES, ROW_SETS, resolve_rows
 from .chain import ZChain
@@ -125,11 +125,16 @@ def _axis_frame(axis: np.ndarray) -> np.ndarray:
 def _positive_limit(value, name: str, n: int) -> np.ndarray | None:
     if value is None:
         return None
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else None
+    try:
+        arr = None if np.iscomplexobj(value) else np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
     if arr is None:
-        arr = as_float_array(value, name, ndim=1)
-        if arr.shape[0] != n:
-            raise LimitsError(f"{name} needs 1 or {n} entries (one per joint), got {arr.shape[0]}")
+        raise LimitsError(f"{name} must be a positive number or one per joint, got {brief(value)}")
+    if arr.ndim == 0:
+        arr = np.broadcast_to(arr, (n,))
+    elif arr.shape != (n,):
+        raise LimitsError(f"{name} needs 1 or {n} entries (one per joint), got shape {arr.shape}")
     if np.any(np.isnan(arr)) or np.any(arr <= 0):
         raise LimitsError(f"{name} must be positive, got {np.asarray(value).tolist()}")
     out = np.array(arr, dtype=float)

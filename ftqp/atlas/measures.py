@@ -26,13 +26,14 @@ sizes and task-space directions.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from numbers import Integral
+from numbers import Integral, Real
 
 import numpy as np
 
+from .._validation import as_float_array, brief, check_arm
 from ..batch import closed_form_batch
 from ..closed_form import ZERO_TOL
-from ..errors import InputError, LimitsError, UnknownNameError
+from ..errors import InputError, LimitsError, ShapeError, UnknownNameError
 from ..fault import fault_sets
 from .kernels import null_space_qr
 
@@ -102,7 +103,8 @@ class Task:
         if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, Integral) \
                 or not 1 <= self.max_faults <= n - 1:
             raise InputError(f"the fault-set size must be in 1..{n - 1} for {n} joints, got {self.max_faults}")
-        if not np.isfinite(self.speed) or self.speed <= 0:
+        if isinstance(self.speed, bool) or not isinstance(self.speed, Real) or not np.isfinite(self.speed) \
+                or self.speed <= 0:
             raise InputError(f"the task speed must be positive, got {self.speed}")
         m = arm.jacobian(np.zeros(n), frame=self.frame, rows=self.rows).shape[0]
         if m >= n:
@@ -214,6 +216,12 @@ def evaluate(arm, q: np.ndarray, task: Task) -> dict[str, np.ndarray]:
     ``task`` must come from :meth:`Task.checked`. Values on a singular ``J``
     (where relative manipulability is undefined) are NaN.
     """
+    check_arm(arm)
+    if not isinstance(task, Task):
+        raise InputError(f"task must be a Task (Task(...).checked(arm)), got {brief(task)}")
+    q = as_float_array(q, "q", ndim=2)
+    if q.shape[1] != arm.n:
+        raise ShapeError(f"q must have shape (C, {arm.n}) for an arm of {arm.n} joints, got {q.shape}")
     position, J = _positions_and_jacobians(arm, q, task)
     m = J.shape[1]
     diag, Z = null_space_qr(J)

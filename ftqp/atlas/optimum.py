@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, nnls
 
-from .._validation import count
+from .._validation import check_arm, count, joint_indices, number
 from ..arms import joint_box
 from ..errors import InputError
 from .kernels import null_space_qr
@@ -245,16 +245,15 @@ def optimal_configuration(arm, rows="full", frame: str = "base", samples: int = 
         singularity, and some arms reach their largest worst case only in that limit
         (docs/atlas.md); a floor keeps the answer away from it.
     """
-    if not hasattr(arm, "jacobian") or not hasattr(arm, "n"):
-        raise InputError(f"arm must be an arm of the ftqp.arms.Arm interface (e.g. ftqp.models.panda()), got {arm!r}")
+    check_arm(arm)
     samples, refine = count(samples, "samples", 1), count(refine, "refine", 0)
     starts, iterations = count(starts, "starts", 1), count(iterations, "iterations", 0)
+    seed = count(seed, "seed", 0)
     n = arm.n
-    faults = tuple(range(n)) if faults is None else tuple(sorted({int(k) for k in faults}))
-    if not faults or faults[0] < 0 or faults[-1] >= n:
-        raise InputError(f"faults must be joints 0..{n - 1}, got {faults}")
-    if not np.isfinite(min_manipulability) or min_manipulability < 0:
-        raise InputError(f"min_manipulability must be a finite number >= 0, got {min_manipulability}")
+    faults = tuple(range(n)) if faults is None else joint_indices(faults, n, allow_all=True)
+    if not faults:
+        raise InputError(f"faults must be joints 0..{n - 1}, got none")
+    min_manipulability = number(min_manipulability, "min_manipulability", minimum=0)
     problem = _Problem(arm, rows, frame, faults, min_manipulability)
     worst, Q = _sampled(problem, arm, int(samples), seed)
     best = np.argsort(worst)[::-1][:max(int(starts), int(refine), 1)]

@@ -14,6 +14,7 @@ Schedulers: ``None`` or ``"threads"`` (Dask's threaded scheduler, in process),
 
 from __future__ import annotations
 
+import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from .._validation import count as whole_number
 from ..errors import ClusterError, InputError, UnknownNameError
 from . import store
 from .measures import Task, evaluate
-from .sampling import Sampler, sample, sample_count
+from .sampling import Sampler, as_sampler, sample, sample_count
 
 DEFAULT_CHUNK = 1 << 15
 """Configurations per chunk: about a quarter of a second of work for a 7-joint arm,
@@ -61,15 +62,16 @@ class AtlasRun:
 
 
 def _sampler(value) -> Sampler:
-    try:
-        return value if isinstance(value, Sampler) else Sampler(str(value))
-    except ValueError:
-        raise UnknownNameError(f"unknown sampler {value!r}; use one of {[s.value for s in Sampler]}") from None
+    return as_sampler(value)
 
 
 def compute_chunk(arm, task: Task, sampler: Sampler, samples: int, seed: int, chunk_size: int, count: int,
                   index: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Configurations and measures of chunk ``index``, exactly as a store holds them."""
+    chunk_size, count, index = whole_number(chunk_size, "chunk_size", 1), whole_number(count, "count", 1), \
+        whole_number(index, "index", 0)
+    if index * chunk_size >= count:
+        raise InputError(f"chunk {index} of {chunk_size} configurations is past the sequence's {count}")
     start = index * chunk_size
     q = sample(sampler, arm, samples, seed, start, min(start + chunk_size, count))
     return q, evaluate(arm, q, task)
@@ -229,6 +231,8 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
     if not (hasattr(arm, "n") and hasattr(arm, "jacobian")):
         raise InputError(f"arm must be an arm (ftqp.models, a DHArm or a URDF arm), got {type(arm).__name__}")
     # Every argument is checked before the store is created: a bad one must leave no half-made atlas.
+    if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
+        raise InputError(f"out must be the path of the atlas store (a directory), got {out!r}")
     samples = whole_number(samples, "samples", 1)
     chunk_size = whole_number(chunk_size, "chunk_size", 1)
     seed = whole_number(seed, "seed", 0)

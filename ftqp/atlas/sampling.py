@@ -8,12 +8,14 @@ any order, or again after an interruption, holds the same configurations.
 from __future__ import annotations
 
 from enum import Enum
+from numbers import Integral
 
 import numpy as np
 from scipy.stats import qmc
 
+from .._validation import count
 from ..arms.protocol import joint_box  # ftqp.arms owns the box; optimum.py imports it from here
-from ..errors import InputError
+from ..errors import InputError, UnknownNameError
 
 
 class Sampler(str, Enum):
@@ -43,11 +45,20 @@ def grid_size(samples: int, n: int) -> int:
     return k
 
 
+def as_sampler(value) -> Sampler:
+    """A :class:`Sampler` from itself or its name (``"uniform"``, ``"sobol"``, ``"grid"``)."""
+    try:
+        return value if isinstance(value, Sampler) else Sampler(value)
+    except ValueError:
+        raise UnknownNameError(f"unknown sampler {value!r}; use one of {[s.value for s in Sampler]}") from None
+
+
 def sample_count(sampler: Sampler, samples: int, n: int) -> int:
     """Number of configurations the sampler produces for ``samples`` requested: ``samples``, or the grid's ``k**n``
-    rounded down (:func:`grid_size`)."""
-    if samples < 1:
-        raise InputError(f"the number of samples must be at least 1, got {samples}")
+    rounded down to the largest grid with ``k**n <= samples``, ``k >= 2``."""
+    sampler, n = as_sampler(sampler), count(n, "n", 1)
+    if isinstance(samples, bool) or not isinstance(samples, Integral) or samples < 1:
+        raise InputError(f"the number of samples must be a whole number of at least 1, got {samples!r}")
     if sampler is Sampler.GRID:
         return grid_size(samples, n) ** n
     return int(samples)
@@ -62,26 +73,34 @@ def sample(sampler: Sampler, arm, samples: int, seed: int, start: int, stop: int
     arm :
         Any arm with ``n`` and optional ``q_min``, ``q_max``.
     samples : int
-        Requested size of the whole sequence (the grid rounds it down, :func:`grid_size`).
+        Requested size of the whole sequence (the grid rounds it down, see :func:`sample_count`).
     seed : int
         Seed of the uniform draws and of the Sobol' scrambling.
     start, stop : int
         The slice of the sequence to produce.
     """
+    sampler, seed = as_sampler(sampler), count(seed, "seed", 0)
     lo, hi = joint_box(arm)
     n = arm.n
-    count = stop - start
+    total = sample_count(sampler, samples, n)
+    start, stop = count(start, "start", 0), count(stop, "stop", 0)
+    if not start <= stop <= total:
+        raise InputError(f"start and stop must satisfy 0 <= start <= stop <= {total} (the sequence's size), "
+                         f"got {start}, {stop}")
+    size = stop - start
+    if size == 0:
+        return np.empty((0, n))
     if sampler is Sampler.UNIFORM:
         # One generator per chunk, keyed by the chunk's first index: independent of chunking order.
         rng = np.random.default_rng([int(seed), int(start)])
-        return lo + (hi - lo) * rng.random((count, n))
+        return lo + (hi - lo) * rng.random((size, n))
     if sampler is Sampler.SOBOL:
         engine = qmc.Sobol(d=n, scramble=True, seed=int(seed))
         if start:
             engine.fast_forward(start)
         # Draws of a power of 2 (or after a fast-forward) keep scipy's balance warning quiet.
-        draw = 1 << max(count - 1, 0).bit_length() if not start else count
-        return qmc.scale(engine.random(draw)[:count], lo, hi)
+        draw = 1 << max(size - 1, 0).bit_length() if not start else size
+        return qmc.scale(engine.random(draw)[:size], lo, hi)
     k = grid_size(samples, n)
     index = np.unravel_index(np.arange(start, stop), (k,) * n)
     steps = np.linspace(0.0, 1.0, k)

@@ -306,6 +306,8 @@ class Atlas:
 
 def open_atlas(path) -> Atlas:
     """Open the atlas store at ``path`` for reading."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"path must be a path to an atlas store, got {path!r}")
     path = Path(path).expanduser().absolute()
     meta = read_metadata(path) if path.exists() else None
     if meta is None:

@@ -138,7 +138,10 @@ def get(solver) -> Backend:
     """
     if isinstance(solver, Backend):
         return solver
-    backend = _INSTANCES.get(solver)
+    try:
+        backend = _INSTANCES.get(solver)
+    except TypeError:  # unhashable: no name; check() says so
+        backend = None
     if backend is not None:
         return backend
     backend = _factories()[check(solver)]()

@@ -12,6 +12,7 @@ through :func:`ftqp.simulation.simulate` (see ``docs/simulation.md``).
 
 from __future__ import annotations
 
+from .._validation import check_arm
 from ..backends.registry import check as check_solver
 from ..errors import UnknownNameError
 from .base import Controller, Preview, StepState
@@ -35,6 +36,9 @@ def make_controller(name: str, arm, solver: str | None = None, horizon: int | No
         Unknown controller, or (for ``"qp"``) a solver that does not run here
         (:func:`ftqp.backends.registry.check`).
     """
+    check_arm(arm)
+    if solver is not None and not isinstance(solver, str):
+        raise UnknownNameError(f"solver must be a name (a string), got {solver!r}")
     if name == "compensate":
         return CompensateController()
     if name == "restart":

@@ -7,9 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import qp as _qp
+from ..backends import registry
+from ..backends.base import Backend
 from ..errors import SolverError
+from ..qp.problem import check_method
 from .base import Controller, StepState
-from .mapping import map_fault
+from .mapping import _map_fault
 
 
 @dataclass
@@ -52,6 +55,11 @@ class QPController(Controller):
     _initvals: np.ndarray | None = None
     name = "qp"
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.solver, Backend):  # a backend instance is used as it is, as ftqp.solve does
+            self.solver = registry.check(self.solver)
+        check_method(self.method, None)
+
     def reset(self) -> None:
         self.fallbacks, self.last_failure, self.conflict_steps = 0, "", 0
         self.statuses, self.conflicts = {}, {}
@@ -82,7 +90,7 @@ class QPController(Controller):
         self.fallbacks += 1
         self.last_failure = str(exc)
         self._initvals = None
-        qd = map_fault(step.J, step.qd_nom, step.fault.locked, "compensate")
+        qd = _map_fault(step.J, step.qd_nom, step.fault.locked, "compensate")
         if step.limits is not None:
             healthy = list(step.fault.healthy)
             lb, ub = step.limits.bounds(step.qd_nom, healthy)

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validation import as_bounds, as_float_array, as_vector, number
+from ..errors import InputError, ShapeError
 from . import activeset
 from .scaling import Scaling
 
@@ -132,7 +134,27 @@ def certify(J_H, b, lb, ub, u, rtol: float = CERTIFY_RTOL) -> Verdict:
     solved exactly and checked by ftqp's certificate (no active-set steps):
     ``u`` passes when that face's optimum is certified and ``u`` lies within
     ``rtol`` of it, relative to the problem's velocity scale. Scale-invariant.
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        ``J_H`` not a finite ``m x h`` matrix, ``b`` not a finite vector of length ``m``, ``lb``/``ub`` not
+        vectors of length ``h`` without NaN (``+-inf``: no bound) or with ``lb > ub``, ``u`` not a finite vector
+        of length ``h``, or ``rtol`` not a positive finite number.
     """
+    J_H = as_float_array(J_H, "J_H", ndim=2)
+    if 0 in J_H.shape:
+        raise ShapeError(f"J_H must have at least one row and one column, got shape {J_H.shape}")
+    m, h = J_H.shape
+    b, u = as_vector(b, "b", m), as_vector(u, "u", h)
+    lb, ub = as_bounds(lb, "lb", h), as_bounds(ub, "ub", h)
+    if (lb > ub).any():
+        raise InputError(f"lb > ub at healthy columns {np.flatnonzero(lb > ub).tolist()} (0-based)")
+    return certify_unchecked(J_H, b, lb, ub, u, number(rtol, "rtol", positive=True))
+
+
+def certify_unchecked(J_H, b, lb, ub, u, rtol: float = CERTIFY_RTOL) -> Verdict:
+    """:func:`certify` without its input checks, for :func:`ftqp.solve`, whose arrays are checked once."""
     scaling = Scaling.of(J_H, b, lb, ub)
     J, bn, lbn, ubn = scaling.problem(J_H, b, lb, ub)
     un = np.asarray(u) / scaling.velocity

@@ -28,6 +28,7 @@ Weighted (one QP, biased by O(lam))::
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -253,6 +254,8 @@ class QPProblem:
 
     def save(self, path) -> Path:
         """Save to a ``.npz`` file (the data needed to rebuild every stage); returns the path."""
+        if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+            raise InputError(f"path must be a file path, got {path!r}")
         path = Path(path)
         path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         # Written beside the target and renamed: an interrupted or failed save leaves no partial file.
@@ -265,7 +268,8 @@ class QPProblem:
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
         finally:
-            part.unlink(missing_ok=True)
+            with contextlib.suppress(FileNotFoundError, NotADirectoryError):  # never written: nothing to remove
+                part.unlink()
         return path
 
     @classmethod

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from .._validation import brief
 from ..backends import registry
 from ..backends.base import Backend, status_of
 from ..errors import InputError, ShapeError
@@ -85,7 +86,7 @@ def _polish(run: Run, x_n, z_box, lam: float = 0.0) -> activeset.Certified | Non
 
 def _raw_verdict(run: Run, u_n) -> Status:
     """The status of an unpolished answer: optimal only if the certificate holds for it as it is."""
-    verdict = kkt.certify(run.J, run.b, run.lb, run.ub, u_n)
+    verdict = kkt.certify_unchecked(run.J, run.b, run.lb, run.ub, u_n)
     return Status.OPTIMAL if verdict.certified else Status.UNCERTIFIED
 
 
@@ -302,9 +303,13 @@ def _warm_start(prob: QPProblem, initvals, backend: Backend, scaling: Scaling) -
     if initvals is None:
         return None
     # Checked for every backend, so that a bad warm start is an error wherever it is passed.
-    u0 = np.asarray(initvals)
-    if np.iscomplexobj(u0) or u0.shape != (prob.n,) or not np.isfinite(u0.astype(float)).all():
-        raise ShapeError(f"initvals must be a finite real vector of length {prob.n}, got shape {u0.shape}")
+    try:
+        u0 = np.asarray(initvals)
+        usable = not np.iscomplexobj(u0) and u0.shape == (prob.n,) and np.isfinite(u0.astype(float)).all()
+    except (TypeError, ValueError):  # ragged sequences, strings
+        u0, usable = np.zeros(0), False
+    if not usable:
+        raise ShapeError(f"initvals must be a finite real vector of length {prob.n}, got {brief(initvals)}")
     if not backend.warm_start:
         return None
     return u0.astype(float)[list(prob.healthy)] / scaling.velocity

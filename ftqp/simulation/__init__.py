@@ -14,6 +14,7 @@ it can. See ``docs/simulation.md``.
 """
 
 from ..controllers import CONTROLLERS, Controller, StepState, map_fault
+from ..errors import InputError
 from .ik import ik_position
 from .metrics import LimitViolation, Metrics, compute_metrics
 from .results import FaultRecord, SimulationResult
@@ -25,6 +26,8 @@ from .trajectories import CartesianLine, JointQuintic, Trajectory, quintic_time_
 
 def run_scenario(scenario: Scenario, controller: str = "compensate", **kwargs) -> SimulationResult:
     """Simulate a :class:`Scenario` with one controller (keyword arguments go to :func:`simulate`)."""
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"scenario must be a Scenario (get_scenario(name)), got {scenario!r}")
     kwargs.setdefault("dt", scenario.dt)
     kwargs.setdefault("nominal", scenario.nominal)
     return simulate(scenario.arm, scenario.trajectory, scenario.q0, scenario.faults, controller=controller,

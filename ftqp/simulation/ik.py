@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 import ftqp
-from ftqp.errors import ConvergenceError, InputError, ShapeError
+from ftqp._validation import as_vector, check_arm, count, number
+from ftqp.errors import ConvergenceError
 
 
 def ik_position(
@@ -62,17 +63,11 @@ def ik_position(
         target is out of reach. The message gives the remaining error and the
         arm's reach.
     """
-    try:
-        x = np.asarray(target, dtype=float)
-    except (TypeError, ValueError):
-        raise ShapeError(f"target must be a numeric vector of 3 coordinates, got {target!r}") from None
-    if x.shape != (3,) or not np.all(np.isfinite(x)):
-        raise ShapeError(f"target must be 3 finite coordinates (m), got {target!r}")
-    q = np.zeros(arm.n) if q0 is None else np.array(q0, dtype=float)
-    if q.shape != (arm.n,) or not np.all(np.isfinite(q)):
-        raise ShapeError(f"q0 must be {arm.n} finite joint positions, got {q0!r}")
-    if tol <= 0 or damping < 0 or max_iter < 1:
-        raise InputError("tol must be positive, damping non-negative and max_iter at least 1")
+    check_arm(arm)
+    x = as_vector(target, "target", 3)  # m
+    q = np.zeros(arm.n) if q0 is None else as_vector(q0, "q0", arm.n).copy()  # rad
+    tol, max_step = number(tol, "tol", positive=True), number(max_step, "max_step", positive=True)
+    damping, max_iter = number(damping, "damping", minimum=0), count(max_iter, "max_iter", 1)
     lo = arm.q_min if respect_limits and arm.q_min is not None else np.full(arm.n, -np.inf)
     hi = arm.q_max if respect_limits and arm.q_max is not None else np.full(arm.n, np.inf)
     q = np.clip(q, lo, hi)

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import InputError
+
 if TYPE_CHECKING:
     from ..kinematics import DHArm
     from .results import SimulationResult
@@ -114,6 +116,10 @@ def compute_metrics(res: SimulationResult) -> Metrics:
       reduced Jacobian after the first fault (m/rad), and when it happens.
     - ``controller_time_s``: time spent in the faulty arm's controller (s).
     """
+    from .results import SimulationResult
+
+    if not isinstance(res, SimulationResult):
+        raise InputError(f"res must be a SimulationResult (from simulate), got {type(res).__name__}")
     exempt = np.zeros_like(res.locked_mask)
     for rec in res.fault_records:
         exempt[rec.step, rec.joint] = True

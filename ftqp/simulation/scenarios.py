@@ -196,7 +196,7 @@ def get_scenario(name: str, **kwargs) -> Scenario:
     """A built-in scenario by name (a key of :data:`SCENARIOS`)."""
     try:
         factory = SCENARIOS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise UnknownNameError(f"unknown scenario {name!r}; built-in: {sorted(SCENARIOS)}") from None
     return factory(**kwargs)
 

@@ -18,6 +18,16 @@ class Lock:
     joint: int
     time: float
 
+    def __post_init__(self) -> None:
+        # The joint's range depends on the arm: simulate() checks it (check_schedule); the types are checked here.
+        j, t = self.joint, self.time
+        if isinstance(j, (bool, np.bool_)) or not isinstance(j, Integral) or j < 0:
+            raise JointIndexError(f"a lock's joint must be a 0-based joint index (a whole number >= 0), got {j!r}")
+        if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
+            raise InputError(f"a lock's time must be a finite number of seconds, got {t!r}")
+        object.__setattr__(self, "joint", int(j))
+        object.__setattr__(self, "time", float(t))
+
     def __str__(self) -> str:
         return f"joint {self.joint + 1} (1-based) at {self.time:g} s"
 
@@ -31,6 +41,8 @@ def parse_lock(text: str) -> Lock:
         j, t = int(joint), float(when)
     except ValueError:
         raise InputError(f"a lock is written J@T with an integer joint and a time in s, got {text!r}") from None
+    if j < 1:
+        raise JointIndexError(f"a lock's joint is 1-based on the command line (J@T, J >= 1), got {text!r}")
     return Lock(j - 1, t)
 
 

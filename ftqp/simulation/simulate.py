@@ -48,7 +48,8 @@ from numbers import Real
 import numpy as np
 
 from .._validation import brief
-from ..controllers import Controller, Preview, StepState, make_controller, pinv_solve
+from ..controllers import Controller, Preview, StepState, make_controller
+from ..controllers.mapping import _pinv_solve as pinv_solve
 from ..errors import InputError, MissingExtraError, ShapeError, UnknownNameError
 from ..fault import Fault
 from ..kinematics import DHArm
@@ -112,7 +113,7 @@ def _prepare(arm, trajectory, q0, faults, dt, feedback, nominal) -> _Run:
     schedule = check_schedule(faults, n, duration, dt)
     given = q0
     try:
-        q0 = np.asarray(q0, dtype=float)
+        q0 = None if np.iscomplexobj(q0) else np.asarray(q0, dtype=float)
     except (TypeError, ValueError):
         q0 = None
     if q0 is None or q0.shape != (n,) or not np.all(np.isfinite(q0)):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import ftqp
+from ftqp._validation import as_float_array, check_arm
 from ftqp.errors import InputError, ShapeError
 
 
@@ -33,8 +34,14 @@ def quintic_time_law(t, duration: float) -> tuple[np.ndarray, np.ndarray, np.nda
     -------
     s, sd, sdd : numpy.ndarray
         ``s`` (dimensionless), ``ds/dt`` (1/s), ``d2s/dt2`` (1/s^2).
+
+    Raises
+    ------
+    ftqp.errors.InputError
+        ``t`` not finite real times, or ``duration`` not a positive finite number of seconds.
     """
-    tau = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
+    duration = _duration(duration)
+    tau = np.clip(as_float_array(t, "t") / duration, 0.0, 1.0)
     s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
     sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / duration
     sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / duration**2
@@ -43,6 +50,8 @@ def quintic_time_law(t, duration: float) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def _duration(duration) -> float:
     try:
+        if isinstance(duration, (str, bytes)):  # float("1") would read it
+            raise TypeError
         value = float(duration)
     except (TypeError, ValueError):
         raise InputError(f"duration must be a number of seconds, got {duration!r}") from None
@@ -52,14 +61,9 @@ def _duration(duration) -> float:
 
 
 def _point(value, name: str, length: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{name} must be a numeric vector, got {value!r}") from None
+    arr = as_float_array(value, name)  # complex, non-numeric and non-finite values refused
     if arr.shape != (length,):
         raise ShapeError(f"{name} must have shape ({length},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or inf")
     return arr
 
 
@@ -138,6 +142,7 @@ class JointQuintic(Trajectory):
     q1: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __init__(self, arm: ftqp.DHArm, q0, q1, duration: float):
+        check_arm(arm)
         object.__setattr__(self, "duration", _duration(duration))
         object.__setattr__(self, "arm", arm)
         object.__setattr__(self, "q0", _point(q0, "q0", arm.n))
