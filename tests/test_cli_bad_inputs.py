@@ -71,3 +71,11 @@ def test_get_and_robot_point_at_each_other_and_refuse_unhashable_names():
         models.robot("gen3_dh")
     with pytest.raises(UnknownNameError, match=r"^unknown arm \['gen3'\]; built-in arms: \[[^;]*\]$"):
         models.get(["gen3"])  # a list, not a name: no TypeError from the dict lookup
+
+
+@pytest.mark.parametrize(("option", "values"), [("--q", "10,-40,20,-120,15,95,inf"), ("--qd", "nan,0,0,0,0,0,0")])
+def test_map_names_the_option_that_is_not_finite(option, values, capsys):
+    state = {"--q": "10,-40,20,-120,15,95,30", "--qd": "0.6,0.9,-0.5,0.7,0.8,-0.9,1.0", option: values}
+    assert main(["map", "panda", "--lock", "2", "--q", state["--q"], "--qd", state["--qd"]]) == 1
+    err = capsys.readouterr().err
+    assert err == f"ftqp map: error: {option} must be finite (no NaN or inf), got {values}\n"

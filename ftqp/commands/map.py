@@ -129,8 +129,10 @@ def report(args) -> dict:
     """Everything ``ftqp map`` prints, as plain data (joints 1-based)."""
     arm = models.load(args.arm, args.tip)
     q, qd, rows, frame = _state(arm, args)
-    if not np.all(np.isfinite(q)):
-        raise InputError("--q must be finite")
+    for name, v in (("q", q), ("qd", qd)):
+        if not np.all(np.isfinite(v)):
+            given = ",".join(f"{x:g}" for x in getattr(args, name))
+            raise InputError(f"--{name} must be finite (no NaN or inf), got {given}")
     if args.json and args.verbose:
         raise InputError("--verbose prints the solver's log on stdout, which would break --json: use one")
     locked = [k - 1 for k in args.lock]
