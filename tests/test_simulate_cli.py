@@ -222,3 +222,18 @@ def test_plots_label_every_fault_clip_spikes_and_name_limit_free_arms():
     assert any(t.get_text().startswith("clipped: the faulty arm reaches") for t in top.texts)  # ... and says so
     title = plots.plot_joint_velocities(res).texts[0].get_text()
     assert "the arm stores no limits" in title and "samples break a limit" not in title
+
+
+def test_without_matplotlib_the_run_writes_its_data_and_says_why_there_are_no_plots(tmp_path, monkeypatch, capsys):
+    """The README's `ftqp simulate --scenario paper` after `pip install .` (no sim extra): results, no figures."""
+    from ftqp.commands import simulate as command
+
+    monkeypatch.setattr(command, "have_matplotlib", lambda: False)
+    out = tmp_path / "run"
+    assert main(["simulate", "--scenario", "panda-limits", "--dt", "0.01", "--quiet", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err == ("ftqp simulate: note: no plots, matplotlib is not installed (pip install 'ftqp[sim]'; "
+                   "--no-plots silences this)\n")
+    assert sorted(p.name for p in out.iterdir()) == ["metadata.json", "metrics.json", "timeseries.csv",
+                                                     "timeseries.npz"]
+    assert json.loads((out / "metrics.json").read_text())["limit_violations"] > 0  # compensate breaks them

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import models
-from ..errors import InputError, MissingExtraError
+from ..errors import InputError
 from ..simulation.metrics import LIMIT_TOL
 from .arguments import numbers
 
@@ -29,6 +29,11 @@ def _vector3(text: str) -> np.ndarray:
 
 def _numbers(text: str) -> np.ndarray:
     return np.array(numbers(text))
+
+
+def have_matplotlib() -> bool:
+    """Whether the plots can be drawn (matplotlib, the sim extra, is installed)."""
+    return importlib.util.find_spec("matplotlib") is not None
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -208,8 +213,11 @@ def run(args) -> int:
         make_controller("mpc", sc.arm, args.solver, args.horizon)  # rejects a bad horizon or plugin
     elif args.solver is not None:
         make_controller("qp", sc.arm, args.solver)  # rejects an unknown solver name
-    if not args.no_plots and importlib.util.find_spec("matplotlib") is None:
-        raise MissingExtraError("the plots need matplotlib: pip install 'ftqp[sim]', or pass --no-plots")
+    plots = not args.no_plots and have_matplotlib()
+    if not args.no_plots and not plots:
+        # The data and metrics are the results; the figures are the sim extra's. Say so and go on.
+        print("ftqp simulate: note: no plots, matplotlib is not installed (pip install 'ftqp[sim]'; "
+              "--no-plots silences this)", file=sys.stderr)
     out = check_new_output_dir(args.out or Path(f"ftqp-simulate-{args.scenario}"), args.overwrite)
     controllers = ["compensate", "qp", "restart"] if args.controller == "all" else [args.controller]
     steps = round(sc.trajectory.duration / sc.dt) + 1
@@ -228,7 +236,7 @@ def run(args) -> int:
             settings = {"description": sc.description, **sc.settings, "solver": args.solver,
                         "command": "ftqp " + " ".join(sys.argv[1:])}
             io.save_result(res, target, sc.name, settings, csv_file=not args.no_csv)
-            if not args.no_plots:
+            if plots:
                 from ..simulation.plots import save_plots
 
                 save_plots(res, target)
@@ -238,7 +246,7 @@ def run(args) -> int:
         if len(results) > 1:
             summary = {r.controller: io.metrics_dict(r, sc.name) for r in results}
             io.write_json(stage / "metrics.json", {"scenario": sc.name, "controllers": summary})
-            if not args.no_plots:
+            if plots:
                 from ..simulation.plots import plot_comparison, save_figure
 
                 save_figure(plot_comparison(results), stage / "comparison")
