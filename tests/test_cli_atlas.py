@@ -70,7 +70,9 @@ def test_store_of_another_arm_is_refused_then_overwritten(tmp_path, capsys):
     assert main([*args, "--overwrite"]) == 0
     assert open_atlas(out).meta["arm"]["name"] == "paper_spatial5"
     assert main(["atlas", "show", str(tmp_path / "nothing")]) == 1
-    assert "is not an atlas store" in capsys.readouterr().err
+    assert f"{tmp_path / 'nothing'} is not an atlas store: no such file or directory" in capsys.readouterr().err
+    assert main(["atlas", "show", str(tmp_path)]) == 1
+    assert capsys.readouterr().err == f"ftqp atlas: error: {tmp_path} is not an atlas store\n"
 
 
 def test_workspace_map_cells_hold_the_best_worst_case_of_their_configurations(tmp_path):

@@ -311,5 +311,5 @@ def open_atlas(path) -> Atlas:
     path = Path(path).expanduser().absolute()
     meta = read_metadata(path) if path.exists() else None
     if meta is None:
-        raise InputError(f"{path} is not an atlas store")
+        raise InputError(f"{path} is not an atlas store" + ("" if path.exists() else ": no such file or directory"))
     return Atlas(path=path, meta=meta, group=_zarr().open_group(str(path), mode="r"))
