@@ -126,15 +126,11 @@ def _positive_limit(value, name: str, n: int) -> np.ndarray | None:
     if value is None:
         return None
     try:
-        arr = None if np.iscomplexobj(value) else np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if not np.iscomplexobj(value) else None
+    except (TypeError, ValueError):  # not numbers, or neither 1 nor n of them
         arr = None
     if arr is None:
-        raise LimitsError(f"{name} must be a positive number or one per joint, got {brief(value)}")
-    if arr.ndim == 0:
-        arr = np.broadcast_to(arr, (n,))
-    elif arr.shape != (n,):
-        raise LimitsError(f"{name} needs 1 or {n} entries (one per joint), got shape {arr.shape}")
+        raise LimitsError(f"{name} needs 1 or {n} positive numbers (one per joint), got {brief(value)}")
     if np.any(np.isnan(arr)) or np.any(arr <= 0):
         raise LimitsError(f"{name} must be positive, got {np.asarray(value).tolist()}")
     out = np.array(arr, dtype=float)

@@ -116,9 +116,7 @@ def compute_metrics(res: SimulationResult) -> Metrics:
       reduced Jacobian after the first fault (m/rad), and when it happens.
     - ``controller_time_s``: time spent in the faulty arm's controller (s).
     """
-    from .results import SimulationResult
-
-    if not isinstance(res, SimulationResult):
+    if not all(hasattr(res, a) for a in ("locked_mask", "fault_records", "xd_actual", "q_final_healthy")):
         raise InputError(f"res must be a SimulationResult (from simulate), got {type(res).__name__}")
     exempt = np.zeros_like(res.locked_mask)
     for rec in res.fault_records:
