@@ -307,9 +307,9 @@ def _warm_start(prob: QPProblem, initvals, backend: Backend, scaling: Scaling) -
         u0 = np.asarray(initvals)
         usable = not np.iscomplexobj(u0) and u0.shape == (prob.n,) and np.isfinite(u0.astype(float)).all()
     except (TypeError, ValueError):  # ragged sequences, strings
-        u0, usable = np.zeros(0), False
+        raise ShapeError(f"initvals must be a finite real vector of length {prob.n}, got {brief(initvals)}") from None
     if not usable:
-        raise ShapeError(f"initvals must be a finite real vector of length {prob.n}, got {brief(initvals)}")
+        raise ShapeError(f"initvals must be a finite real vector of length {prob.n}, got shape {u0.shape}")
     if not backend.warm_start:
         return None
     return u0.astype(float)[list(prob.healthy)] / scaling.velocity
