@@ -37,3 +37,23 @@ def test_a_bad_time_limit_is_one_line_and_writes_nothing(value, tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("ftqp bench: error: argument --time-limit: ") and value in err
     assert not out.exists()
+
+
+def test_an_interrupted_report_leaves_the_previous_one_whole(tmp_path, monkeypatch, capsys):
+    """Ctrl-C while the report is written (its table done, its plot not): the previous set stays, byte for byte."""
+    from benchmarks import report
+
+    out = tmp_path / "bench"
+    argv = ["bench", "--quick", "--solvers", "daqp", "--skip", "throughput", "overhead", "simulation",
+            "--no-progress", "--out", str(out), "--time-limit"]
+    assert main([*argv, "1e-6"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert set(before) == {"REPORT.md", "results.csv.gz", "time_vs_joints.png"}
+
+    def interrupted(rows, path, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "plot_time_vs_joints", interrupted)
+    assert main([*argv, "2e-6"]) == 130
+    assert capsys.readouterr().err.endswith("ftqp bench: interrupted\n")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no .part file left either
