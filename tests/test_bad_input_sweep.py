@@ -264,7 +264,7 @@ MEANINGFUL = {
 
 NOT_SWEPT = {
     **dict.fromkeys(["BatchQPResult", "BatchResult", "MappingResult", "QPResult", "QPProblem", "StageResult",
-                     "Attempt", "Metrics", "FaultRecord", "LimitViolation", "SimulationResult", "StepState",
+                     "Attempt", "Metrics", "FaultRecord", "LimitViolation", "SimulationResult", "StepState", "Preview",
                      "Scenario", "Atlas", "AtlasRun", "OptimumResult"],
                     "a record ftqp builds (its inputs are swept where it is built)"),
     **dict.fromkeys(["Status", "MemberStatus", "Sampler"], "an enum"),
