@@ -104,6 +104,7 @@ def test_every_member_takes_the_scalar_methods_path_to_the_brute_force_optimum(s
         assert np.linalg.norm(J @ out.u[:, i] - b) <= best.jump + 1e-9 * (1.0 + np.linalg.norm(b)), i
         np.testing.assert_allclose(out.u[:, i], best.u, rtol=0, atol=1e-7 * size, err_msg=str(i))
     assert compared >= 38
+    assert out.active.dtype == np.int8 and out.steps.dtype.kind == "i" and out.outcome.dtype.kind == "i"
     assert (out.steps > 0).sum() >= 15  # the method took steps, not only the start's certificate
 
 
@@ -127,18 +128,24 @@ def test_members_out_of_steps_are_exhausted_with_their_last_iterate():
             assert ref[i] is not None and ref[i].steps == out.steps[i] <= steps
 
 
-def test_a_release_stopped_at_once_by_its_bound_freezes_the_joint_as_in_the_scalar_method():
-    """Degenerate faces (zero jump at a corner): a joint released for a rounding multiplier and blocked at once by
-    its bound stays held until a step moves the point (``frozen``); the steps are those of the scalar method."""
-    mem, probs = _stack(9, 60, 2, 5, kinds=("corner",))
+@pytest.mark.parametrize(("seed", "member"), [(1027, 2), (1360, 29)])
+def test_a_release_stopped_at_once_by_its_bound_freezes_the_joint(seed, member):
+    """Rank-deficient faces: a joint released for a rounding multiplier and blocked at once by its bound stays
+    held until a step moves the point (``frozen``, as in the scalar method). Without the rule (or with joint 0
+    left out of it) one member of each stack cycles between two faces until it runs out of steps; with it
+    every member is certified at the scalar method's optimum (in fewer steps on member 2 of the first stack:
+    the roundings of the two methods differ)."""
+    mem, probs = _stack(seed, 30, 3, 5, kinds=("rank_deficient",))
     x0, act0 = _cold_starts(probs)
     out = batch_activeset.solve(mem, x0, act0, 60)
     ref = _scalar(probs, x0, act0, 60)
+    assert out.outcome[member] == batch_activeset.CERTIFIED and out.steps[member] < 10
     for i, r in enumerate(ref):
         if out.outcome[i] == batch_activeset.UNDECIDED:
             continue
-        assert r is not None and out.steps[i] == r.steps, i
+        assert out.outcome[i] == batch_activeset.CERTIFIED and r is not None, i
         np.testing.assert_array_equal(out.active[:, i], r.active, err_msg=str(i))
+        np.testing.assert_allclose(out.u[:, i], r.u, rtol=0, atol=1e-9 * (1.0 + np.abs(r.u).max()), err_msg=str(i))
 
 
 # ---------------------------------------------------------------- the start
@@ -177,6 +184,43 @@ def test_the_start_holds_violators_until_the_face_optimum_is_inside_the_box(seed
         assert rounds[i] == rounds_r, i
         np.testing.assert_allclose(x[:, i], x_r, rtol=0, atol=1e-11 * (1.0 + np.abs(x_r).max()), err_msg=str(i))
     assert (rounds > 0).sum() >= 10 and (rounds > 1).sum() >= 2
+
+
+def _row_members(J_row, b, lb, ub):
+    """Members sharing the 1 x n Jacobian ``J_row``, with their own ``b`` (C,) and bounds (n, C)."""
+    n, C = lb.shape
+    J = np.repeat(np.asarray(J_row, dtype=float)[None, :, None], C, axis=2)
+    b = np.asarray(b, dtype=float)[None, :]
+    return Members.of(J, b, lb, ub, np.ones((n, C), dtype=bool), np.full(C, np.linalg.norm(J_row)), np.abs(b[0]))
+
+
+def test_the_start_holds_a_joint_a_round_until_every_joint_is_held():
+    """``J = [1 1 1]``, ``b = 3``: the face optimum ``(1, 1, 1)`` leaves ``ub_1 = 0.5``; then ``(1.25, 1.25)``
+    leaves ``ub_2 = 1.2``; then ``1.3`` leaves ``ub_3 = 1.28``: three rounds, one member alone."""
+    lb, ub = np.full((3, 1), -10.0), np.array([[0.5], [1.2], [1.28]])
+    mem = _row_members([1.0, 1.0, 1.0], [3.0], lb, ub)
+    x, act, rounds = batch_activeset.hold_violators(mem, np.zeros((3, 1)), np.zeros((3, 1), dtype=np.int8))
+    np.testing.assert_array_equal(act[:, 0], [1, 1, 1])
+    np.testing.assert_array_equal(x[:, 0], ub[:, 0])
+    assert rounds[0] == 3
+
+
+def test_the_start_holds_beyond_each_members_own_tolerance():
+    """``p = (s, s, s)`` beyond ``ub_1`` by ``f FEAS_RTOL (1 + s)``: held for ``f = 1.01``, not for ``0.99``, with
+    ``s`` (the member's largest ``|p|``) 0.1 or 30 in one stack."""
+    s = np.array([0.1, 0.1, 30.0, 30.0])
+    f = np.array([1.01, 0.99, 1.01, 0.99])
+    lb, ub = np.full((3, 4), -100.0), np.full((3, 4), 100.0)
+    ub[0] = s - f * FEAS_RTOL * (1.0 + s)
+    mem = _row_members([1.0, 1.0, 1.0], 3.0 * s, lb, ub)
+    x, act, rounds = batch_activeset.hold_violators(mem, np.zeros((3, 4)), np.zeros((3, 4), dtype=np.int8))
+    np.testing.assert_array_equal(act[0], [1, 0, 1, 0])
+    np.testing.assert_array_equal(rounds, [1, 0, 1, 0])
+    for i in range(4):
+        x_r, act_r, rounds_r = _hold_violators_reference(mem.J[:, :, i], mem.b[:, i], lb[:, i], ub[:, i],
+                                                         np.zeros(3), np.zeros(3, dtype=np.int8))
+        np.testing.assert_array_equal(act[:, i], act_r)
+        np.testing.assert_allclose(x[:, i], x_r, rtol=0, atol=1e-12)
 
 
 # ---------------------------------------------------------------- one step, against the scalar functions
@@ -261,40 +305,81 @@ def test_target_as_the_scalar_target_member_by_member():
     assert 10 <= nearer <= C - 5
 
 
+def test_step_into_box_blocks_beyond_each_members_own_tolerance():
+    """``p`` beyond ``ub`` (or below ``lb``) of joint 1 by ``f FEAS_RTOL (1 + max|p|)``: blocked for ``f = 1.01``,
+    not for ``0.99`` (a whole step, clipped), with the member's largest ``|p|`` 0.1 or 30 in one stack."""
+    big = np.array([0.1, 0.1, 30.0, 30.0, 0.1, 0.1])
+    f = np.array([1.01, 0.99, 1.01, 0.99, 1.01, 0.99])
+    lb, ub = np.full((3, 6), -0.05), np.full((3, 6), 0.05)
+    lb[2], ub[2] = -100.0, 100.0
+    p = np.zeros((3, 6))
+    p[2] = big
+    tol = FEAS_RTOL * (1.0 + big)
+    p[0, :4] = ub[0, :4] + f[:4] * tol[:4]
+    p[0, 4:] = lb[0, 4:] - f[4:] * tol[4:]
+    x = np.zeros((3, 6))
+    act = np.zeros((3, 6), dtype=np.int8)
+    fraction, blocked = batch_activeset._step_into_box(x, p, _box(lb, ub), act)
+    np.testing.assert_array_equal(blocked, [0, -1, 0, -1, 0, -1])
+    np.testing.assert_array_equal(act[0], [1, 0, 1, 0, -1, 0])
+    np.testing.assert_array_equal(fraction[[1, 3, 5]], 1.0)
+    assert np.all(fraction[[0, 2, 4]] < 1.0)
+    np.testing.assert_array_equal(x[0, [1, 3, 5]], [ub[0, 1], ub[0, 3], lb[0, 5]])  # the whole step, clipped
+    assert np.all((x >= lb) & (x <= ub))
+
+
+def test_target_tolerance_of_each_member():
+    """``J = [1 0]``, ``b = 0.5``, ``x = (0.5 - delta, x_2)``: the nearest minimiser lowers the jump by ``delta``;
+    it is the target where ``delta > FEAS_RTOL (||b|| + ||J||_F max|x|)`` of the member's own ``x``."""
+    x2 = np.array([4.0, 1.0, 1.0])
+    delta = np.array([2e-10, 2e-10, 1.4e-10])  # tolerances 4.5e-10, 1.5e-10, 1.5e-10
+    lb, ub = np.full((2, 3), -10.0), np.full((2, 3), 10.0)
+    mem = _row_members([1.0, 0.0], [0.5] * 3, lb, ub)
+    x = np.array([0.5 - delta, x2])
+    p = np.full((2, 3), 7.0)
+    face = FaceStack(mem.J, np.ones((2, 3), dtype=bool), mem.scale)
+    got = batch_activeset._target(x, p, face, mem)
+    np.testing.assert_array_equal(got[:, 1], [0.5, 1.0])  # the nearest minimiser
+    np.testing.assert_array_equal(got[:, [0, 2]], p[:, [0, 2]])
+    for i in range(3):
+        pr = activeset._Problem(mem.J[:, :, i], mem.b[:, i], lb[:, i], ub[:, i], 0.0, (1.0, 0.5))
+        _, face_s = pr.face(np.zeros(2, dtype=np.int8))
+        np.testing.assert_array_equal(got[:, i], activeset._target(x[:, i], p[:, i], face_s, pr, np.zeros(2)))
+
+
 # ---------------------------------------------------------------- the SVD route's last check
 
 
 def test_unsettled_members_are_those_one_more_refinement_would_improve():
     """On the SVD route, ``x`` off the face's optimum along the row space of ``J_F`` by more than stage 1's
-    tolerance is unsettled; at the optimum, or off it by less, or on a Gram route, it is not."""
+    tolerance ``DUAL_RTOL ||b|| + noise ||J||_F max|x|`` is unsettled; at the optimum, off it by less, or on a
+    Gram route, it is not. Members 4-7 have ``sigma_2 = 1e-5``: ``max|x|`` is large and the second term of the
+    tolerance is the larger one."""
     rng = np.random.default_rng(41)
     m, n, C = 3, 5, 12
     J = rng.standard_normal((m, n, C))
-    J[:, :, :8] = np.einsum("mc,nc->mnc", rng.standard_normal((m, C)), rng.standard_normal((n, C)))[:, :, :8]
-    J[:, :, :8] += np.einsum("mc,nc->mnc", rng.standard_normal((m, C)), rng.standard_normal((n, C)))[:, :, :8]
-    b = rng.standard_normal((m, C))
+    b = 10.0 * rng.standard_normal((m, C))
+    for c in range(8):  # rank 2 of 3 rows: the SVD route
+        U, _, Vt = np.linalg.svd(J[:, :, c], full_matrices=False)
+        J[:, :, c] = (U * [1.0, 1.0 if c < 4 else 1e-5, 0.0]) @ Vt
+        if c >= 4:  # along sigma_2's direction too: a large x; ||J||_F = 4, not 1
+            b[:, c] = U @ [10.0, 10.0, 5.0]
+            J[:, :, c] *= 4.0 / np.linalg.norm(J[:, :, c])
     lb, ub = np.full((n, C), -np.inf), np.full((n, C), np.inf)
     mem = Members.of(J, b, lb, ub, np.ones((n, C), dtype=bool), np.sqrt(np.einsum("mnc,mnc->c", J, J)),
                      np.sqrt(np.einsum("mc,mc->c", b, b)))
     face = FaceStack(J, np.ones((n, C), dtype=bool), mem.scale)
-    np.testing.assert_array_equal(face.svd, np.arange(C) < 8)  # rank 2 of 3 rows: SVD; the rest: Gram route
-    x = np.stack([np.linalg.pinv(J[:, :, i]) @ b[:, i] for i in range(C)], axis=-1)
+    np.testing.assert_array_equal(face.svd, np.arange(C) < 8)
+    x = np.stack([np.linalg.pinv(J[:, :, i], rcond=1e-12) @ b[:, i] for i in range(C)], axis=-1)
     tol1 = DUAL_RTOL * mem.b_norm + mem.noise * mem.scale * np.abs(x).max(axis=0)
-    row = np.stack([np.linalg.pinv(J[:, :, i]) @ J[:, :, i] @ rng.standard_normal(n) for i in range(C)], axis=-1)
+    assert np.all((mem.noise * mem.scale * np.abs(x).max(axis=0) > DUAL_RTOL * mem.b_norm)[4:8])
+    row = np.stack([Vt_row for Vt_row in np.linalg.svd(J.transpose(2, 0, 1))[2][:, 0, :]], axis=-1)  # sigma_1's
     g = np.sqrt(np.einsum("mc,mc->c", *2 * [np.einsum("mnc,nc->mc", J, row)]))  # ||J_F row||
     w_opt = np.sqrt(np.einsum("mc,mc->c", *2 * [np.einsum("mnc,nc->mc", J, x) - b]))
     # Off the optimum along the row space so that the jump is f tol1 above the optimum's.
-    f = np.array([0.0, 1e3, 0.3, 3.0] * 3)
-    off = np.sqrt((w_opt + f * tol1) ** 2 - w_opt**2) / g
-    y = x + off * row
+    f = np.array([0.0, 1e3, 0.8, 1.2] * 3)
+    y = x + np.sqrt((w_opt + f * tol1) ** 2 - w_opt**2) / g * row
     got = batch_activeset._unsettled(mem, face, y)
-    # Reference: the jump at y less the jump after the step y - pinv(J_F) w, both with numpy's pinv.
-    want = np.zeros(C, dtype=bool)
-    for i in range(C):
-        w = J[:, :, i] @ y[:, i] - b[:, i]
-        after = J[:, :, i] @ (y[:, i] - np.linalg.pinv(J[:, :, i]) @ w) - b[:, i]
-        want[i] = face.svd[i] and np.linalg.norm(w) - np.linalg.norm(after) > tol1[i]
-    np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(got, (np.arange(C) < 8) & (f > 1.0))
 
 
