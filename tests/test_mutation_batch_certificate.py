@@ -92,6 +92,19 @@ def test_a_mixed_stack_is_decided_member_by_member_as_the_scalar_certificate(mon
             found = _scalar(pr, act, frozen, calls)
             if found is not None:
                 rows.append((J, b, lb, ub, norms, act, frozen, *found))
+    if m > 1:
+        # A member with a huge free optimum (cond 1e7, a wide box): the rounding term of its stage-1 tolerance,
+        # noise ||J|| max|x|, is 100 times the others' tolerances; theirs must not take it.
+        J = np.linalg.svd(rng.standard_normal((m, n)), full_matrices=False)[0] @ np.diag(np.logspace(0, -7, m)) @ \
+            np.linalg.svd(rng.standard_normal((m, n)), full_matrices=False)[2]
+        b = np.linalg.svd(J)[0][:, -1] * 10.0
+        lb, ub = np.full(n, -1e9), np.full(n, 1e9)
+        s = Scaling.of(J, b, lb, ub)
+        J, b, lb, ub = s.problem(J, b, lb, ub)
+        free = np.zeros(n, dtype=np.int8)
+        rows.append((J, b, lb, ub, s.norms, free, np.zeros(n, dtype=bool),
+                     *_scalar(activeset._Problem(J, b, lb, ub, 0.0, s.norms), free, np.zeros(n, dtype=bool), calls)))
+        assert 64 * max(m, n) * EPS * s.norms[0] * np.abs(rows[-1][7]).max() > 100 * 1e-9 * max(r[4][1] for r in rows)
     C = len(rows)
     stack = [np.stack([r[k] for r in rows], axis=-1) for k in range(4)]
     norms = np.array([r[4] for r in rows]).T
