@@ -220,6 +220,7 @@ def test_the_start_holds_beyond_each_members_own_tolerance():
         x_r, act_r, rounds_r = _hold_violators_reference(mem.J[:, :, i], mem.b[:, i], lb[:, i], ub[:, i],
                                                          np.zeros(3), np.zeros(3, dtype=np.int8))
         np.testing.assert_array_equal(act[:, i], act_r)
+        assert rounds[i] == rounds_r
         np.testing.assert_allclose(x[:, i], x_r, rtol=0, atol=1e-12)
 
 

@@ -14,6 +14,7 @@ import pytest
 
 import ftqp
 from ftqp import MemberStatus
+from ftqp.errors import LimitsError, ShapeError
 from ftqp.qp import batch_solve
 
 
@@ -116,14 +117,14 @@ def _take(res, idx):
 def test_active_within_is_qpproblem_active_written_out():
     """-1 / +1 where ``u`` is within ``1e-9 (1 + min(|bound|, 1e300))`` of a bound, 0 elsewhere and on locked
     joints (``QPProblem.active``: a joint within both of a point interval's bounds counts 0)."""
-    lb = np.array([[-1.0, -1.0, -np.inf, -1e305, -2.0, 0.5, -1.0, -1.0]])
+    lb = np.array([[-1.0, -1.0, -np.inf, -1e305, -20.0, 0.5, -1.0, -1.0]])  # joint 5: its own bound's tolerance
     ub = np.array([[1.0, 1.0, np.inf, 1e305, 2.0, 0.5, 1.0, 1.0]])
     healthy = np.array([[True] * 7 + [False]])
     tol = 1e-9 * (1.0 + np.minimum(np.abs(np.concatenate([lb, ub])), 1e300))
     cases = [
         (-1.0 + 0.9 * tol[0, 0], 1.0 - 0.9 * tol[1, 1], 0.0, -1e305 + 0.9e-9 * 1e300, 2.0 - 1.1 * tol[1, 4], 0.5,
          1.0, 1.0),
-        (-1.0 + 1.1 * tol[0, 0], 1.0 - 1.1 * tol[1, 1], 1e300, 1e305 - 0.9e-9 * 1e300, -2.0 + 0.9 * tol[0, 4], 0.5,
+        (-1.0 + 1.1 * tol[0, 0], 1.0 - 1.1 * tol[1, 1], 1e300, 1e305 - 0.9e-9 * 1e300, -20.0 + 0.9 * tol[0, 4], 0.5,
          -1.0, -1.0),
     ]
     u = np.array(cases, dtype=float)
@@ -136,4 +137,27 @@ def test_active_within_is_qpproblem_active_written_out():
             want[r, k] = int(u[r, k] >= ub[0, k] - t_hi) - int(u[r, k] <= lb[0, k] + t_lo)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(got, [[-1, 1, 0, -1, 0, 0, 1, 0], [0, 0, 0, 1, -1, 0, -1, 0]])
+    u[1, 4] = -20.0 + 0.5 * tol[0, 4]  # within lb's own tolerance, beyond one taken from ub (2): at the bound
+    assert batch_solve._active_within(u, np.repeat(lb, 2, 0), np.repeat(ub, 2, 0), np.repeat(healthy, 2, 0))[1, 4] == -1
     assert got.dtype == np.int8
+
+
+def test_bounds_in_blocks_of_members(monkeypatch):
+    """The bounds are computed a block of members at a time: with blocks of 3, ten members (the last block
+    short), shared and per-member limits, every member as ``ftqp.solve``."""
+    monkeypatch.setattr(batch_solve, "BLOCK", 3)
+    rng, J, qd, mask = _stack(6, 10, 2, 5, (1, 2))
+    per_member = _limits_cutting_the_closed_form(rng, J, qd, mask)
+    shared = ftqp.Limits(dqd_max=np.full(5, 0.3), qd_min=np.full(5, -1.1), qd_max=np.full(5, 1.1))
+    for limits in (per_member, shared):
+        res = ftqp.solve_batch(J, qd, mask, limits)
+        _assert_as_solve(res, J, qd, mask, limits)
+        assert (~res.fast_path).sum() >= 3
+
+
+def test_batch_limits_of_the_wrong_size_are_named():
+    _, J, qd, mask = _stack(7, 4, 2, 5, (1,))
+    with pytest.raises(LimitsError, match="limits are for 6 joints but J has 5"):
+        ftqp.solve_batch(J, qd, mask, ftqp.BatchLimits(dqd_max=np.full((4, 6), 0.3)))
+    with pytest.raises(ShapeError, match="limits holds 3 members for 4"):
+        ftqp.solve_batch(J, qd, mask, ftqp.BatchLimits(dqd_max=np.full((3, 5), 0.3)))
