@@ -181,3 +181,26 @@ def test_a_jacobian_near_overflow_keeps_the_callers_rtol(method):
         np.testing.assert_allclose(res.u, ftqp.closed_form(J, qd, [3], method=method, rtol=rtol).u, rtol=1e-9)
         if method == "pinv":
             np.testing.assert_allclose(res.u[:3], np.linalg.pinv(A, rcond=rtol) @ b, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("m, h", [(1, 1), (1, 4), (4, 1), (3, 5)])
+def test_solve_pinv_of_a_single_row_or_column_is_numpys_pinv(m, h):
+    rng = np.random.default_rng(10 * m + h)
+    J_H, b = rng.standard_normal((m, h)), rng.standard_normal(m)
+    u, rank = cf.solve_pinv(J_H, b)
+    np.testing.assert_allclose(u, np.linalg.pinv(J_H) @ b, rtol=1e-12, atol=1e-14)
+    assert rank == np.linalg.matrix_rank(J_H) == min(m, h)
+
+
+@pytest.mark.parametrize("J_H, b, message", [
+    (np.full((2, 3), np.nan), np.zeros(2), "J_H contains NaN or inf"),
+    ("x", np.zeros(2), "J_H must be a numeric array, got 'x'"),
+    (np.zeros((0, 3)), np.zeros(0), "J_H must have at least one row and one column, got shape (0, 3)"),
+    (np.zeros((3, 0)), np.zeros(3), "J_H must have at least one row and one column, got shape (3, 0)"),
+    (np.zeros((2, 3)), np.zeros(3), "b must have length 2, got 3"),
+    (np.eye(2), [np.inf, 0.0], "b contains NaN or inf"),
+])
+def test_solve_pinv_names_a_bad_argument(J_H, b, message):
+    with pytest.raises(InputError) as info:
+        cf.solve_pinv(J_H, b)
+    assert str(info.value) == message

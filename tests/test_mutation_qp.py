@@ -271,3 +271,39 @@ def test_face_dual_is_the_least_norm_solution_of_the_transposed_system(m, k):
         np.testing.assert_allclose(face.dual(v), np.linalg.pinv(face.J).T @ v, rtol=1e-9, atol=1e-12)
     # The premise: a well-conditioned fat face takes the Cholesky route, the others the SVD.
     assert (Face(J_F, scale=np.linalg.norm(J_F)).chol is not None) == (k > m)
+
+
+_CJ = np.array([[1.0, 0.5, 0.2], [0.0, 1.0, 0.3]])
+_CB = np.array([0.3, -0.2])
+
+
+@pytest.mark.parametrize("args, error, message", [
+    ((np.zeros((0, 3)), _CB, -np.ones(3), np.ones(3), np.zeros(3)), "ShapeError",
+     "J_H must have at least one row and one column, got shape (0, 3)"),
+    ((np.full((2, 3), np.nan), _CB, -np.ones(3), np.ones(3), np.zeros(3)), "NonFiniteError", "J_H contains NaN or inf"),
+    ((_CJ, np.zeros(3), -np.ones(3), np.ones(3), np.zeros(3)), "ShapeError", "b must have length 2, got 3"),
+    ((_CJ, _CB, -np.ones(3), np.ones(3), np.zeros(2)), "ShapeError", "u must have length 3, got 2"),
+    ((_CJ, _CB, np.zeros(2), np.ones(3), np.zeros(3)), "ShapeError", "lb must have shape (3,), got (2,)"),
+    ((_CJ, _CB, -np.ones(3), np.zeros(2), np.zeros(3)), "ShapeError", "ub must have shape (3,), got (2,)"),
+    ((_CJ, _CB, np.array([0.0, 2.0, 1.0]), np.ones(3), np.zeros(3)), "InputError",  # lb = ub at column 2: valid
+     "lb > ub at healthy columns [1] (0-based)"),
+    ((_CJ, _CB, -np.ones(3), np.ones(3), np.zeros(3), 0.0), "InputError",
+     "rtol must be a positive finite number, got 0.0"),
+    ((_CJ, _CB, -np.ones(3), np.ones(3), np.zeros(3), -1e-3), "InputError",
+     "rtol must be a positive finite number, got -0.001"),
+])
+def test_certify_names_a_bad_argument(args, error, message):
+    with pytest.raises(Exception) as info:
+        kkt.certify(*args)
+    assert type(info.value).__name__ == error and str(info.value) == message
+
+
+def test_certify_takes_a_joint_held_by_equal_bounds():
+    # Equal bounds are a valid box (only lb > ub is refused): u_1 = 0.2 is fixed, columns 0 and 2 then solve
+    # J u = b exactly (a unique 2 x 2 system), and a point 0.05 away from that optimum is not certified.
+    lb, ub = np.array([-2.0, 0.2, -2.0]), np.array([2.0, 0.2, 2.0])
+    u = np.empty(3)
+    u[1] = 0.2
+    u[[0, 2]] = np.linalg.solve(_CJ[:, [0, 2]], _CB - 0.2 * _CJ[:, 1])
+    assert np.all(np.abs(u[[0, 2]]) < 2.0)
+    assert not kkt.certify(_CJ, _CB, lb, ub, u + np.array([0.05, 0.0, 0.0])).certified

@@ -316,6 +316,14 @@ def test_a_bad_warm_start_is_a_shape_error_for_every_backend():
     assert res.status is OPTIMAL
 
 
+def test_an_unconvertible_warm_start_is_named_by_its_value():
+    J, qd, locked, lim = _fault(5)
+    for bad, shown in [([[1, 2], [3]], "[[1, 2], [3]]"), (["a"] * 6, "['a', 'a', 'a', 'a', 'a', 'a']")]:
+        with pytest.raises(ShapeError) as info:
+            ftqp.solve(J, qd, locked, lim, solver=Scripted(), initvals=bad)
+        assert str(info.value) == f"initvals must be a finite real vector of length 6, got {shown}"
+
+
 # ---------------------------------------------------------------- stage 2 on the backend
 
 
