@@ -30,6 +30,22 @@ def brief(value, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def real_float_copy(value, name: str, error: type[Exception], expected: str) -> np.ndarray:
+    """A float64 copy of ``value`` (never the caller's array); complex or non-numeric -> ``error``.
+
+    ``expected`` completes "``name`` must be ..." in the message for a value that is not numeric.
+    """
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind == "c":
+            raise error(f"{name} must be real, got complex values {brief(value)}")
+        return arr.astype(float)  # pragma: no mutate (equivalent: astype(None) is float64 too); a copy
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, error):
+            raise
+        raise error(f"{name} must be {expected}, got {brief(value)}") from None
+
+
 def as_float_array(value, name: str, ndim: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float64 array with ``ndim`` dimensions."""
     try:

@@ -19,7 +19,7 @@ from operator import attrgetter
 
 import numpy as np
 
-from ._validation import brief
+from ._validation import brief, real_float_copy
 from .errors import LimitsError
 from .limits import Limits
 
@@ -43,15 +43,7 @@ def _values(value, name: str, *, finite: bool = False) -> np.ndarray | None:
     LimitsError naming the members and joints."""
     if value is None:
         return None
-    try:
-        arr = np.asarray(value)
-        if arr.dtype.kind == "c":
-            raise LimitsError(f"{name} must be real, got complex values {brief(value)}")
-        arr = arr.astype(float)
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, LimitsError):
-            raise
-        raise LimitsError(f"{name} must be a number or a numeric array of one shape, got {brief(value)}") from None
+    arr = real_float_copy(value, name, LimitsError, "a number or a numeric array of one shape")
     if arr.ndim > 2 or arr.size == 0:
         raise LimitsError(f"{name} must be a number, an (n,) vector for every member or a (B, n) array (one row "
                           f"per member), got shape {arr.shape}")

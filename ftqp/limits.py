@@ -30,7 +30,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from ._validation import as_vector, brief, joint_indices
+from ._validation import as_vector, brief, joint_indices, real_float_copy
 from .conflicts import PRIORITY, BoundConflict, raise_infeasible, settle
 from .errors import LimitsError
 
@@ -48,15 +48,7 @@ def _values(value, name: str, *, finite: bool = False) -> np.ndarray | None:
     """A float copy of a scalar or 1-D limit, or None; complex, NaN (and inf when ``finite``) -> LimitsError."""
     if value is None:
         return None
-    try:
-        arr = np.asarray(value)
-        if arr.dtype.kind == "c":
-            raise LimitsError(f"{name} must be real, got complex values {brief(value)}")
-        arr = arr.astype(float)  # pragma: no mutate (equivalent: astype(None) is float64 too); a copy, not the caller's
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, LimitsError):
-            raise
-        raise LimitsError(f"{name} must be a number or a numeric vector, got {brief(value)}") from exc
+    arr = real_float_copy(value, name, LimitsError, "a number or a numeric vector")
     if arr.ndim > 1 or arr.size == 0:
         raise LimitsError(f"{name} must be a number or a non-empty 1-D vector (one entry per joint), "
                           f"got shape {arr.shape}")
