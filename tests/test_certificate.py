@@ -179,3 +179,28 @@ def test_a_release_that_its_bound_stops_at_once_does_not_cycle(seed):
     assert activeset.solve(prob.J_H, prob.b, prob.lb, prob.ub, act0, x0) is not None
     verdict = evaluate(case, solver=_Failing())  # the fallback alone
     assert verdict.optimal and not verdict.bad, verdict.describe()
+
+
+@pytest.mark.parametrize("small", [True, False])
+def test_certify_accepts_the_optimum_with_a_pinned_joint(monkeypatch, small):
+    """A joint with ``lb == ub`` is held at its bound, not left free: ``kkt.certify`` accepts the brute-force
+    optimum of every problem with one pinned joint (it refused all 300 when the two near-bound marks cancelled),
+    on the Python-float branch of ``guess_active`` and on its numpy branch, and still refuses a moved point."""
+    if not small:
+        monkeypatch.setattr(activeset, "SMALL", 0)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        m, h = int(rng.integers(1, 4)), int(rng.integers(2, 7))
+        A, b = rng.standard_normal((m, h)), 3.0 * rng.standard_normal(m)
+        lb, ub = -rng.uniform(0.1, 1.0, h), rng.uniform(0.1, 1.0, h)
+        j = int(rng.integers(h))
+        lb[j] = ub[j] = rng.uniform(-0.5, 0.5)
+        u = brute_force_lexicographic(A, b, lb, ub)
+        assert kkt.certify(A, b, lb, ub, u).certified
+        act = activeset.guess_active(u, lb, ub)
+        assert act[j] != 0
+        free = np.flatnonzero((u - lb > 1e-3) & (ub - u > 1e-3))
+        if free.size:
+            moved = u.copy()
+            moved[free[0]] += 1e-4
+            assert not kkt.certify(A, b, lb, ub, moved).certified

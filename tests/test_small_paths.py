@@ -64,7 +64,11 @@ def test_guess_active_and_box_test_equal_the_numpy_branch(monkeypatch):
         assert small.tolist() == large.tolist()
         # The reference: the docstring's rule, entry by entry.
         tol = activeset.GUESS_RTOL * (1 + np.max(np.abs(u)))
-        assert small.tolist() == [int(x >= h - tol) - int(x <= lo + tol) for x, lo, h in zip(u, lb, ub, strict=True)]
+        rule = [int(x >= h - tol) - int(x <= lo + tol) for x, lo, h in zip(u, lb, ub, strict=True)]
+        # Near both bounds (a box narrower than the tolerance): the nearer bound is held.
+        rule = [r if not (x >= h - tol and x <= lo + tol) else (1 if h - x < x - lo else -1)
+                for r, x, lo, h in zip(rule, u, lb, ub, strict=True)]
+        assert small.tolist() == rule
         pr = activeset._Problem(np.ones((1, u.shape[0])), np.ones(1), lb, ub, 0.0)
         small, large = _branches(activeset._leaves_box, u, pr, monkeypatch=monkeypatch)
         tol = activeset.FEAS_RTOL * (1 + np.max(np.abs(u)))

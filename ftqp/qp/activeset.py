@@ -129,6 +129,9 @@ class Certified:
 def guess_active(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, z_box: np.ndarray | None = None) -> np.ndarray:
     """The active set a solver's answer suggests: -1 / +1 where ``u`` is within tolerance of ``lb`` / ``ub``.
 
+    Within tolerance of both (a box narrower than the tolerance, such as a
+    pinned joint with ``lb == ub``), the nearer bound is held (ties: ``lb``).
+
     With ``z_box`` (the solver's bound multipliers), a clearly nonzero
     multiplier also marks its bound active, whatever the distance.
     """
@@ -137,17 +140,29 @@ def guess_active(u: np.ndarray, lb: np.ndarray, ub: np.ndarray, z_box: np.ndarra
         values = u.tolist()
         tol = GUESS_RTOL * (1.0 + max(map(abs, values)))
         bounds = zip(values, lb.tolist(), ub.tolist(), strict=True)
-        act = np.array([(x >= hi - tol) - (x <= lo + tol) for x, lo, hi in bounds], dtype=np.int8)
+        act = np.array([_held(x, lo, hi, tol) for x, lo, hi in bounds], dtype=np.int8)
     else:
         tol = GUESS_RTOL * (1.0 + _max_abs(u))
-        act = (u >= ub - tol).astype(np.int8)
-        act -= u <= lb + tol
+        near_ub, near_lb = u >= ub - tol, u <= lb + tol
+        act = near_ub.astype(np.int8)
+        act -= near_lb
+        # A box narrower than the tolerance (a pinned joint, lb == ub): held at its nearer bound, not left free.
+        both = near_ub & near_lb
+        act[both] = np.where(ub[both] - u[both] < u[both] - lb[both], 1, -1)
     if z_box is not None and z_box.shape[0] >= u.shape[0]:
         z = z_box[: u.shape[0]]
         big = 1e-6 * max(_max_abs(z), 1e-300)
         act[(z < -big) & (lb > -np.inf)] = -1
         act[(z > big) & (ub < np.inf)] = 1
     return act
+
+
+def _held(x: float, lo: float, hi: float, tol: float) -> int:
+    """-1 / +1 / 0 for one joint, as :func:`guess_active`: a box narrower than ``tol`` holds the nearer bound."""
+    near_hi, near_lo = x >= hi - tol, x <= lo + tol
+    if near_hi and near_lo:
+        return 1 if hi - x < x - lo else -1
+    return int(near_hi) - int(near_lo)
 
 
 class _Problem:
