@@ -66,11 +66,13 @@ def test_readme_quotes_the_committed_report_s_problem_counts_and_shifted_geometr
     shgeom = {cells[0].strip(): float(cells[3]) for cells in rows}
     problems = {int(cells[1]) for cells in rows}
     success = {float(cells[2]) for cells in rows}
-    quoted = re.search(r"DAQP is the fastest \(shifted geometric mean ([\d.]+)\), then quadprog \(([\d.]+)\), "
-                       r"PIQP \(([\d.]+)\), OSQP \(([\d.]+)\), Clarabel \(([\d.]+)\) and casadi:qpoases \(([\d.]+)\)",
-                       text)
-    names = ["daqp", "quadprog", "piqp", "osqp", "clarabel", "casadi:qpoases"]
-    assert [round(shgeom[n], 1) for n in names] == [float(v) for v in quoted.groups()]
+    # The sentence ranks the six backends, fastest first, each with its shifted geometric mean.
+    sentence = text.split("DAQP is the fastest", 1)[1].split("Without polishing", 1)[0]
+    quoted = re.findall(r"(DAQP|quadprog|PIQP|OSQP|Clarabel|casadi:qpoases) \((?:shifted geometric mean )?([\d.]+)\)",
+                        "DAQP" + sentence)
+    names = [name.lower() for name, _ in quoted]
+    assert sorted(names) == sorted(["daqp", "quadprog", "piqp", "osqp", "clarabel", "casadi:qpoases"])
+    assert [round(shgeom[n], 1) for n in names] == [float(v) for _, v in quoted]
     assert sorted(shgeom, key=shgeom.get) == names
     total = int(re.search(r"compares every backend of `ftqp.solvers\(\)` on (\d+) fault-recovery", text).group(1))
     assert problems == {total}
