@@ -15,6 +15,8 @@ from ftqp.qp import activeset, multipliers
 from ftqp.qp.batch_certificate import FaceStack, Members, check
 from ftqp.qp.scaling import Scaling
 
+from .test_batch_certificate import _scalar as scalar_certificate
+
 EPS = np.finfo(float).eps
 
 
@@ -45,20 +47,11 @@ KINDS = ("random", "rank_deficient", "duplicate", "tiny_column", "pinned", "reac
 
 
 def _scalar(pr, act, frozen, calls):
-    """The scalar certificate on the face of ``act``: ``(x, release, violation, lp)`` (lp: the linear program was
-    asked), or None if the face's optimum leaves the box."""
-    p, face = pr.face(act)
-    if activeset._leaves_box(p, pr):
-        return None
-    x = np.minimum(np.maximum(p, pr.lb), pr.ub)
-    held = act != 0
-    w = pr.J.dot(x) - pr.b
+    """tests/test_batch_certificate.py's scalar certificate on the face of ``act``, with whether it asked the
+    linear program: ``(x, release, violation, lp)``, or None if the face's optimum leaves the box."""
     before = calls[0]
-    release, _, strong, P, d, violation = multipliers.stage1(pr, x, act, w, face, held, frozen)
-    if release is None:
-        release, _, _, violation2 = multipliers.stage2(pr, x, act, held, face, strong, P, d, frozen)
-        violation = violation2 if release is not None else max(violation, violation2)
-    return x, release, violation, calls[0] > before
+    found = scalar_certificate(pr, act, frozen)
+    return None if found is None else (*found, calls[0] > before)
 
 
 def _faces(rng, lb, ub, count):
