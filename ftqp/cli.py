@@ -18,6 +18,13 @@ from .errors import FtqpError
 COMMANDS = ("paper", "map", "solvers", "simulate", "bench", "atlas", "models")
 """Modules of :mod:`ftqp.commands`, one per subcommand, in the order of ``--help``."""
 
+NESTED = {"atlas": ("show",)}
+"""Subcommands of a subcommand (``ftqp atlas show``), each with a parser and a help of its own.
+
+Their command's first positional otherwise names an arm, which rules out argparse's
+nested subparsers; ``module.nested_parser(name)`` builds the parser of ``ftqp CMD NAME``.
+"""
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -37,13 +44,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parser_for(argv: list[str]) -> tuple[argparse.ArgumentParser, list[str]]:
+    """The parser of the command line ``argv`` and the arguments it parses: ``ftqp``'s, or a nested command's."""
+    if len(argv) >= 2 and argv[1] in NESTED.get(argv[0], ()):
+        module = importlib.import_module(f"ftqp.commands.{argv[0]}")
+        return module.nested_parser(argv[1]), argv[2:]
+    return build_parser(), argv
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        parser = build_parser()
+        parser, rest = parser_for(argv)
     except KeyboardInterrupt:  # Ctrl-C while the commands load
         print("ftqp: interrupted", file=sys.stderr)
         return 130
-    args = parser.parse_args(argv)
+    args = parser.parse_args(rest)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2

@@ -72,7 +72,7 @@ def test_store_of_another_arm_is_refused_then_overwritten(tmp_path, capsys):
     assert main(["atlas", "show", str(tmp_path / "nothing")]) == 1
     assert f"{tmp_path / 'nothing'} is not an atlas store: no such file or directory" in capsys.readouterr().err
     assert main(["atlas", "show", str(tmp_path)]) == 1
-    assert capsys.readouterr().err == f"ftqp atlas: error: {tmp_path} is not an atlas store\n"
+    assert capsys.readouterr().err == f"ftqp atlas show: error: {tmp_path} is not an atlas store\n"
 
 
 def test_workspace_map_cells_hold_the_best_worst_case_of_their_configurations(tmp_path):

@@ -59,7 +59,7 @@ def test_bad_show_options_are_one_line(store, tmp_path, capsys, extra, message):
     capsys.readouterr()
     assert main(["atlas", "show", str(store), *extra]) == 1
     captured = capsys.readouterr()
-    assert captured.err.startswith("ftqp atlas: error: ") and message in captured.err
+    assert captured.err.startswith("ftqp atlas show: error: ") and message in captured.err
     assert captured.err.count("\n") == 1 and captured.out == ""
 
 

@@ -25,36 +25,60 @@ def add_parser(sub) -> argparse.ArgumentParser:
         help="fault-tolerance atlas over configurations x fault sets (Dask, zarr); `atlas show STORE` reports one",
         description="Compute fault-tolerance measures of an arm over sampled configurations and every fault set of "
         "1..R locked joints, on Dask, into a zarr store (docs/atlas.md); rerun the same command to resume an "
-        "interrupted run. `ftqp atlas show STORE` prints the summary table and writes the plots. Joints are "
-        "numbered 1..n. Needs the atlas extra.",
+        "interrupted run. `ftqp atlas show STORE` prints a store's summary table and writes its plots (its options: "
+        "`ftqp atlas show --help`). Joints are numbered 1..n. Needs the atlas extra.",
+        usage="%(prog)s ARM --samples N --out STORE [options]\n       %(prog)s show STORE [options]",
     )
-    p.add_argument("arm", help=f"{models.ARM_HELP}; or `show`")
-    p.add_argument("store", nargs="?", help="with `show`: the store to report")
-    p.add_argument("--samples", type=int, help="number of configurations")
+    p.add_argument("arm", metavar="ARM", help=models.ARM_HELP)
+    # A store given in ARM's place is refused with a message that says where it goes (run()).
+    p.add_argument("store", nargs="?", help=argparse.SUPPRESS)
+    p.add_argument("--samples", type=int, metavar="N", help="number of configurations")
     p.add_argument("--faults", type=int, default=1, metavar="R", help="fault sets of 1..R locked joints (default 1)")
-    p.add_argument("--measures", type=_names, default=["relative_manipulability", "jump"],
+    p.add_argument("--measures", type=_names, default=["relative_manipulability", "jump"], metavar="NAME,...",
                    help=f"comma-separated, from {', '.join(MEASURES)} (default relative_manipulability,jump)")
-    p.add_argument("--out", help="the zarr store to write (a directory)")
-    p.add_argument("--rows", default="full", help="task rows: xy, xyz, full or comma-separated indices 0..5")
-    p.add_argument("--frame", choices=("base", "ee"), default="base")
-    p.add_argument("--sampler", choices=("uniform", "sobol", "grid"), default="uniform")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chunk-size", type=int, default=None, help="configurations per chunk (default 32768)")
-    p.add_argument("--direction", type=numbers, help="nominal task-velocity direction (default: worst case)")
+    p.add_argument("--out", metavar="STORE", help="the zarr store to write (a directory)")
+    p.add_argument("--rows", default="full", help="task rows: xy, xyz, full or comma-separated indices 0..5 "
+                   "(default full)")
+    p.add_argument("--frame", choices=("base", "ee"), default="base",
+                   help="frame of the Jacobian (default base)")
+    p.add_argument("--sampler", choices=("uniform", "sobol", "grid"), default="uniform",
+                   help="how configurations are drawn within the joint limits (default uniform)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the uniform and sobol samplers (default 0)")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="C",
+                   help="configurations per chunk (default 32768)")
+    p.add_argument("--direction", type=numbers, metavar="V1,...",
+                   help="nominal task-velocity direction (default: worst case)")
     p.add_argument("--speed", type=float, default=1.0, help="nominal task speed (m/s, rad/s; default 1)")
-    p.add_argument("--qd-max", type=numbers, help="velocity limits of velocity_limits (rad/s; default the arm's)")
-    p.add_argument("--scheduler", default=None,
+    p.add_argument("--qd-max", type=numbers, metavar="V",
+                   help="velocity limits of velocity_limits (rad/s; default the arm's)")
+    p.add_argument("--scheduler", default=None, metavar="WHERE",
                    help="threads (default), local (a LocalCluster of --workers processes) or a scheduler address")
-    p.add_argument("--workers", type=int, default=None, help="threads or worker processes")
-    p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for a scheduler address")
+    p.add_argument("--workers", type=int, default=None, metavar="K", help="threads or worker processes")
+    p.add_argument("--timeout", type=float, default=5.0, metavar="SECONDS",
+                   help="seconds to wait for a scheduler address (default 5)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing store of a different atlas")
-    p.add_argument("--tip", help="end-effector frame of a urdf:PATH arm")
+    p.add_argument("--tip", metavar="FRAME", help="end-effector frame of a urdf:PATH arm (a link of the URDF)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    show = p.add_argument_group("show")
-    show.add_argument("--thresholds", type=numbers, default=list(DEFAULT_THRESHOLDS),
-                      help="thresholds on the tolerance measure (default 0.1,0.2,0.3)")
-    show.add_argument("--plots", metavar="DIR", help="write workspace.png, histograms.png, fractions.png here")
-    show.add_argument("--json", action="store_true", help="machine-readable summary")
+    return p
+
+
+def nested_parser(name: str) -> argparse.ArgumentParser:
+    """The parser of ``ftqp atlas show`` (:data:`ftqp.cli.NESTED`)."""
+    if name != "show":  # pragma: no cover - ftqp.cli.NESTED names show only
+        raise ValueError(f"no subcommand atlas {name}")
+    p = argparse.ArgumentParser(
+        prog="ftqp atlas show",
+        description="Report an atlas store that `ftqp atlas` wrote (docs/atlas.md): per fault set the tolerance "
+        "measure's minimum, mean and the fraction of configurations at or above each threshold, the worst case "
+        "over the fault sets of each size, and with --plots the workspace map and histograms. A store still "
+        "being computed is reported over its finished chunks. Joints are numbered 1..n. Needs the atlas extra.",
+    )
+    p.add_argument("store", metavar="STORE", help="the zarr store to report")
+    p.add_argument("--thresholds", type=numbers, default=list(DEFAULT_THRESHOLDS), metavar="T1,...",
+                   help="thresholds on the tolerance measure (default 0.1,0.2,0.3)")
+    p.add_argument("--plots", metavar="DIR", help="write workspace.png, histograms.png, fractions.png here")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.set_defaults(_run=_show, command="atlas show")
     return p
 
 
@@ -153,8 +177,6 @@ def _show(args) -> int:
     from ..atlas.report import fault_table, plot_atlas, worst_fractions
     from ..errors import InputError
 
-    if args.store is None:
-        raise InputError("usage: ftqp atlas show STORE")
     if not all(math.isfinite(t) for t in args.thresholds):
         raise InputError(f"--thresholds must be finite numbers, got {args.thresholds}")
     atlas = open_atlas(args.store)
@@ -196,13 +218,13 @@ def _show(args) -> int:
 
 
 def run(args) -> int:
-    if args.arm == "show":
-        return _show(args)
-    if args.store is not None:
-        from ..errors import InputError
+    from ..errors import InputError
 
+    if args.arm == "show":
+        raise InputError("`show` goes right after `atlas`: ftqp atlas show STORE [options]")
+    if args.store is not None:
         raise InputError(f"unexpected argument {args.store!r}: the store goes after --out")
     return _compute(args)
 
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "nested_parser", "run"]
