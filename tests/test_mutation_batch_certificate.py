@@ -290,3 +290,114 @@ def test_compensation_norms_in_blocks_of_members():
         pinv[free[:, c]] = np.linalg.pinv(J[:, free[:, c], c])
         P = pinv @ J[:, :, c]
         np.testing.assert_allclose(got[:, c], np.sqrt(1.0 + (P**2).sum(axis=0)), rtol=1e-9, err_msg=str(c))
+
+
+# ---------------------------------------------------------------- hand-built faces near the tolerances
+
+
+def _row(J, b, lb, ub, act, frozen, calls):
+    """A normalised member and the scalar certificate's answer on the face of ``act`` (None if it leaves the box)."""
+    s = Scaling.of(J, b, lb, ub)
+    J, b, lb, ub = s.problem(J, b, lb, ub)
+    found = _scalar(activeset._Problem(J, b, lb, ub, 0.0, s.norms), act, frozen, calls)
+    return None if found is None else (J, b, lb, ub, s.norms, act, frozen, *found)
+
+
+def _decide(rows):
+    """:func:`check` on the stack of ``rows`` (as :func:`_row` gives them)."""
+    n, C = rows[0][0].shape[1], len(rows)
+    stack = [np.stack([r[k] for r in rows], axis=-1) for k in range(4)]
+    norms = np.array([r[4] for r in rows]).T
+    mem = Members.of(*stack, np.ones((n, C), dtype=bool), norms[0], norms[1])
+    act, frozen, x = (np.stack([r[k] for r in rows], axis=-1) for k in (5, 6, 7))
+    return check(mem, FaceStack(mem.J, (act == 0) & ~mem.negligible, mem.scale), x, act, frozen)
+
+
+def _counted_linear_program(monkeypatch):
+    calls = [0]
+    original = multipliers.sign_feasible_shift
+
+    def counted(*args):
+        calls[0] += 1
+        return original(*args)
+
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", counted)
+    return calls
+
+
+def _assert_as_scalar(decision, rows):
+    for i, (*_, release, violation, lp) in enumerate(rows):
+        assert decision.undecided[i] == lp, i
+        if lp:
+            assert not decision.certified[i] and decision.release[i] == -1, i
+            continue
+        assert decision.certified[i] == (release is None), i
+        assert decision.release[i] == (-1 if release is None else release), i
+        np.testing.assert_allclose(decision.violation[i], violation, rtol=1e-6, atol=1e-12, err_msg=str(i))
+
+
+def test_a_right_signed_stage1_multiplier_just_inside_the_tolerance_is_not_taken_as_strong(monkeypatch):
+    """Two held joints, no free one, a jump ``w``: joint 0's stage-1 multiplier is far beyond the tolerance,
+    joint 1's of the right sign at ``c tol1`` for ``c`` from 0.1 to 10 (``j_1`` nearly orthogonal to ``w``).
+    Below ``c = 1`` joint 1 is weak, and stage 2 (its bound below zero) asks the linear program; the batch's
+    stage-1 shortcut (every held joint strongly right-signed) must leave it as the scalar one does."""
+    calls = _counted_linear_program(monkeypatch)
+    rows, kinds = [], set()
+    for c in np.logspace(-1, 1, 41):
+        J = np.array([[1.0, 0.0], [0.0, 1.0]])
+        lb, ub = np.array([-0.5, -0.5]), np.array([0.5, 0.5])
+        b = np.array([-3.0, 0.0])
+        tol1 = 1e-9 * np.linalg.norm(b)  # the rounding term of the tolerance is 1e5 times smaller
+        b[1] = lb[1] - c * tol1  # w_1 = c tol1: mu_1 = w_1, right-signed at a lower bound
+        row = _row(J, b, lb, ub, np.array([-1, -1], dtype=np.int8), np.zeros(2, dtype=bool), calls)
+        rows.append(row)
+        kinds.add((row[-1], row[-3] is None))
+    assert kinds == {(True, True), (False, True)}, kinds  # the linear program (it finds a shift) below c = 1
+    _assert_as_scalar(_decide(rows), rows)
+
+
+def test_a_jump_below_the_tolerance_reports_stage_2s_violation_alone(monkeypatch):
+    """Held joints independent of the free ones (``J_F`` of rank 1 < m) and a jump of ``1e-3 tol1``: stage 1
+    decides nothing (its multipliers, of either sign, are at most the jump) and reports no violation, so a face
+    whose stage-2 multipliers are all right-signed has violation 0, as the scalar certificate says."""
+    calls = _counted_linear_program(monkeypatch)
+    rng = np.random.default_rng(12)
+    m, n = 2, 3
+    rows = []
+    for _ in range(40):
+        J = rng.standard_normal((m, n))
+        x = rng.uniform(-0.5, 0.5, n)
+        nu = -J[:, 2] * x[2] / (J[:, 2] @ J[:, 2])  # -pinv(j_2)^T x_2
+        z = -(x[:2] + J[:, :2].T @ nu)
+        act = np.array([*np.where(z <= 0, -1, 1), 0], dtype=np.int8)  # z <= 0 at a lower bound: right-signed
+        lb, ub = x - rng.uniform(0.1, 1, n), x + rng.uniform(0.1, 1, n)
+        lb[:2] = np.where(act[:2] < 0, x[:2], lb[:2])
+        ub[:2] = np.where(act[:2] > 0, x[:2], ub[:2])
+        b = J @ x
+        r = rng.standard_normal(m)
+        r -= J[:, 2] * (J[:, 2] @ r) / (J[:, 2] @ J[:, 2])  # outside range(J_F): the face's jump
+        b += 1e-12 * np.linalg.norm(b) * r / np.linalg.norm(r)
+        row = _row(J, b, lb, ub, act, np.zeros(n, dtype=bool), calls)
+        if row is not None:
+            rows.append(row)
+    assert len(rows) >= 30 and all(r[-2] == 0.0 and r[-3] is None and not r[-1] for r in rows)
+    decision = _decide(rows)
+    _assert_as_scalar(decision, rows)
+
+
+def test_solve_refines_a_face_near_the_rank_threshold_enough():
+    """At cond 10^14.25 (SVD route, every singular value kept) each refinement gains about a factor
+    ``1 / (cond eps)``: fewer than :data:`SVD_REFINEMENTS` leave residuals far above numpy's least squares."""
+    rng = np.random.default_rng(0)
+    m, n, C = 4, 3, 40
+    J = rng.standard_normal((m, n, C))
+    for c in range(C):
+        U, _, Vt = np.linalg.svd(J[:, :, c], full_matrices=False)
+        J[:, :, c] = (U * np.logspace(0, -14.25, n)) @ Vt
+    face = FaceStack(J, np.ones((n, C), dtype=bool), np.sqrt(np.einsum("mnc,mnc->c", J, J)))
+    assert face.svd.all() and (face.rank == n).all()
+    r = np.einsum("mnc,nc->mc", J, rng.standard_normal((n, C)) * 1e6) + 1e-4 * rng.standard_normal((m, C))
+    u = face.solve(r)
+    for c in range(C):
+        best = np.linalg.lstsq(J[:, :, c], r[:, c], rcond=None)[0]
+        assert np.linalg.norm(J[:, :, c] @ u[:, c] - r[:, c]) <= 1.5 * np.linalg.norm(J[:, :, c] @ best - r[:, c]), c
