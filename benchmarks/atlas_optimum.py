@@ -34,6 +34,7 @@ import numpy as np
 
 import ftqp
 from ftqp import models
+from ftqp._output import atomic_write_text
 from ftqp.atlas import Sampler, sample
 from ftqp.atlas.kernels import null_space_qr
 from ftqp.atlas.optimum import optimal_configuration
@@ -161,7 +162,7 @@ def main(argv=None) -> int:
             floor = FLOOR * median
     result = {"searches": rows_out, "panda_shoulder_bound": shoulder_bound(models.panda())}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    atomic_write_text(args.out, json.dumps(result, indent=1) + "\n")
     return 0
 
 

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ftqp import models
+from ftqp._output import atomic_write_text
 from ftqp.atlas import Task, compute_chunk, run_atlas, sample
 from ftqp.atlas import store as atlas_store
 from ftqp.atlas.kernels import null_space_qr
@@ -288,7 +289,7 @@ def main(argv=None) -> int:
     result["idle_worker_cpu_per_s"] = idle_worker_cpu()
     result["load_average_after"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    atomic_write_text(args.out, json.dumps(result, indent=1) + "\n")
     return 0
 
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ftqp._output import atomic_savefig, atomic_write_text
+
 KINDS = ("velocity", "acceleration", "position")
 LIMIT_AWARE = ("qp", "mpc", "oracle")
 TIE = 0.005
@@ -154,7 +156,7 @@ def plot(data: dict, out: Path) -> list[str]:
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     name = "integrated_error.png"
-    fig.savefig(out / name, dpi=110)
+    atomic_savefig(fig, out / name, dpi=110)
     plt.close(fig)
     return [name]
 
@@ -218,7 +220,7 @@ def write_report(data: dict, out: Path) -> None:
     lines += ["", "Rerun: `python -m benchmarks.controllers` (`--quick`: 4 scenarios; `--all-plugins`: also OSQP "
               "on the staged layout at N = 50 and 150 on every fourth scenario, slow; `--report-only`: this "
               "report again from results.json).", ""]
-    (out / "REPORT.md").write_text("\n".join(lines))
+    atomic_write_text(out / "REPORT.md", "\n".join(lines))
 
 
 def _target_line(lab: str, v: dict, where: str) -> str:

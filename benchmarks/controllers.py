@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftqp._output import atomic_write_text
 from ftqp.controllers import MPCController, MPCWeights
 from ftqp.errors import FtqpError
 from ftqp.simulation import simulate
@@ -208,7 +209,7 @@ def main(argv=None) -> int:
     else:
         data = run(args.quick, args.all_plugins, search=args.search)
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "results.json").write_text(json.dumps(data, indent=1))
+        atomic_write_text(args.out / "results.json", json.dumps(data, indent=1))
     from .controller_report import write_report
 
     write_report(data, args.out)

@@ -15,9 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import shutil
 import tempfile
 from pathlib import Path
+
+from ftqp._output import atomic_write, atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS_DIR = ROOT / "docs" / "runs"
@@ -114,6 +115,11 @@ def render(text: str) -> str:
     return text
 
 
+def _copy(src: Path, dst: Path) -> None:
+    data = src.read_bytes()
+    atomic_write(dst, lambda f: f.write(data), binary=True)
+
+
 def rerun(names) -> None:
     from ftqp.cli import main
 
@@ -123,9 +129,9 @@ def rerun(names) -> None:
             out = Path(tmp) / name
             if main(["simulate", *RUNS[name], "--quiet", "--out", str(out)]) != 0:
                 raise SystemExit(f"{command(name)} failed")
-            shutil.copyfile(out / "metrics.json", RUNS_DIR / f"{name}.json")
+            _copy(out / "metrics.json", RUNS_DIR / f"{name}.json")
             for src, dst in FIGURES.get(name, {}).items():
-                shutil.copyfile(out / src, ROOT / "docs" / "img" / dst)
+                _copy(out / src, ROOT / "docs" / "img" / dst)
 
 
 def main(argv=None) -> int:
@@ -136,7 +142,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if not args.tables:
         rerun(args.only or list(RUNS))
-    DOCS.write_text(render(DOCS.read_text()))
+    atomic_write_text(DOCS, render(DOCS.read_text()))
     return 0
 
 

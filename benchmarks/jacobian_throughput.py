@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ftqp import models
+from ftqp._output import atomic_write_text
 
 from .closed_form_throughput import median_time
 
@@ -130,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     text = report(measure(args.quick))
     if args.out:
-        args.out.write_text(text)
+        atomic_write_text(args.out, text)
     print(text)
     return 0
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftqp._output import atomic_savefig, atomic_write_text
 from ftqp.controllers import MPCController
 from ftqp.simulation import scenarios, simulate
 
@@ -115,15 +116,15 @@ def figure(results: dict, path: Path) -> None:
     top.set_title("Panda with its limits (panda-limits): greedy qp against mpc, no limit violated", fontsize=10)
     top.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
 
 
 def main() -> int:
     rows, results = run()
-    (ROOT / "docs" / "runs" / "mpc-panda.json").write_text(json.dumps(rows, indent=1) + "\n")
+    atomic_write_text(ROOT / "docs" / "runs" / "mpc-panda.json", json.dumps(rows, indent=1) + "\n")
     figure(results, ROOT / "docs" / "img" / "mpc_panda.png")
-    DOC.write_text(render(DOC.read_text(), rows))
+    atomic_write_text(DOC, render(DOC.read_text(), rows))
     return 0
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftqp._output import atomic_write_text
 from ftqp.controllers import MPCController, MPCWeights
 from ftqp.controllers.mpc import BRAKE_CHORDS
 from ftqp.controllers.mpc_layouts import StagedLayout
@@ -143,8 +144,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     data = run()
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(data, indent=1))
-    (args.out / "REPORT.md").write_text(report(data))
+    atomic_write_text(args.out / "results.json", json.dumps(data, indent=1))
+    atomic_write_text(args.out / "REPORT.md", report(data))
     print(f"wrote {args.out / 'REPORT.md'}")
     return 0
 

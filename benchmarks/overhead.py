@@ -58,6 +58,7 @@ import numpy as np
 
 import ftqp
 from ftqp import models
+from ftqp._output import atomic_write_text
 
 from . import metrics
 from .problems import TIGHT_MANY, WIDE
@@ -358,7 +359,7 @@ def main(argv=None) -> int:
         return 0
     out = measure(quick=args.quick)
     figures = {k: v for k, v in out.items() if k != "profile"}
-    args.out.write_text(json.dumps(figures, indent=2) + "\n")
+    atomic_write_text(args.out, json.dumps(figures, indent=2) + "\n")
     for key, value in figures.items():
         print(f"{key:42s} {value:.4g}" if isinstance(value, float) else f"{key:42s} {value}")
     return 0

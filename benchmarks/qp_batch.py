@@ -42,6 +42,7 @@ import numpy as np
 
 import ftqp
 from ftqp import models
+from ftqp._output import atomic_savefig, atomic_write_text
 
 from .problems import SOME_FRACTION, TIGHT_SOME, WIDE, snake
 
@@ -268,7 +269,7 @@ def plot(growth: dict, path: Path) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     return path
 
 
@@ -330,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     out = run(args.quick)
     out["seconds"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "qp_batch.json").write_text(json.dumps(out, indent=1) + "\n")
+    atomic_write_text(args.out / "qp_batch.json", json.dumps(out, indent=1) + "\n")
     plot(out["snakes"], args.out / "qp_batch_snakes.png")
     print(markdown(out))
     print(f"\ntargets: {out['targets']}  ({out['seconds']:.0f} s)")

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 import pandas
 
+from ftqp._output import atomic_write_text
+
 from . import metrics
 from . import run as solver_run
 from .main import TIME_LIMIT_US
@@ -112,7 +114,7 @@ def main() -> None:
     rows = [r for r in rows if r["start"] == "cold"]
     ftqp_raw = {r["solver"]: r for r in solver_run.summarise(rows, TIME_LIMIT_US)}
     text = table(qpb, ftqp_raw) + "\n" + disagreements(qpb, rows, faults)
-    (out / "crosscheck.md").write_text(text)
+    atomic_write_text(out / "crosscheck.md", text)
     print(text)
 
 

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ftqp._output import output_dir, staged_files
+
 from . import metrics
 
 PACKAGES = ("ftqp", "numpy", "scipy", "qpsolvers", "casadi", "daqp", "osqp", "proxsuite", "clarabel", "piqp",
@@ -301,22 +303,16 @@ def write_report(
     time_limit_us: float,
     started: str,
 ) -> Path:
-    """Write ``REPORT.md``, ``results.csv.gz`` and ``time_vs_joints.png`` into ``out_dir`` (all three or none)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Write ``REPORT.md``, ``results.csv.gz`` and ``time_vs_joints.png`` into ``out_dir`` (all three or none).
+
+    The folder is created if missing, and removed again if a failure leaves it empty.
+    """
     # Each file is written under a temporary name and the set renamed into place at the end: an interrupted
     # or failed write leaves the previous report whole, not a new table beside an old text.
-    parts = {name: out_dir / f".part-{os.getpid()}-{name}" for name in (CSV_NAME, "time_vs_joints.png", "REPORT.md")}
-    try:
-        path = _write_report(out_dir, parts, command=command, duration_s=duration_s, problems=problems, rows=rows,
+    with output_dir(out_dir) as out, staged_files(out, (CSV_NAME, "time_vs_joints.png", "REPORT.md")) as parts:
+        return _write_report(out, parts, command=command, duration_s=duration_s, problems=problems, rows=rows,
                              summary=summary, solvers=solvers, repeats=repeats, throughput=throughput,
                              overhead=overhead, simulation=simulation, time_limit_us=time_limit_us, started=started)
-        for name, part in parts.items():
-            if part.exists():
-                os.replace(part, out_dir / name)
-    finally:
-        for part in parts.values():
-            part.unlink(missing_ok=True)
-    return path
 
 
 def _write_report(out_dir: Path, parts: dict[str, Path], *, command, duration_s, problems, rows, summary, solvers,

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from .._output import output_dir, staged_files
+from ..errors import InputError, MissingExtraError
 from .store import Atlas
 
 TOLERANCE_MEASURES = ("relative_manipulability", "dexterity", "post_manipulability")
@@ -173,12 +174,14 @@ def plot_atlas(atlas: Atlas, out_dir, thresholds=None, cells: int = CELLS) -> li
     - ``fractions.png``: the fraction of the configurations whose worst case over the
       fault sets of each size is at least a threshold.
     """
-    # Figure without pyplot: no backend or global state is touched.
-    from matplotlib.figure import Figure
+    try:
+        # Figure without pyplot: no backend or global state is touched.
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise MissingExtraError(f"the atlas plots need matplotlib, the sim extra (pip install \"ftqp[sim]\"): {exc}") \
+            from None
 
     name = tolerance_measure(atlas)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     sizes = np.array([len(S) for S in atlas.fault_sets])
     singles = np.flatnonzero(sizes == 1)
     blocks = list(_done_blocks(atlas))
@@ -197,7 +200,7 @@ def plot_atlas(atlas: Atlas, out_dir, thresholds=None, cells: int = CELLS) -> li
             hist[j] += np.histogram(v[:, j][np.isfinite(v[:, j])], bins=edges)[0]
     arm = atlas.meta["arm"]["name"]
     label = name.replace("_", " ")
-    paths = []
+    figures = {}
 
     maps = workspace_maps(atlas, name, singles, cells)
     top = max(float(np.nanmax(g)) if np.isfinite(g).any() else 0.0 for *_, g in maps) or 1.0
@@ -208,8 +211,7 @@ def plot_atlas(atlas: Atlas, out_dir, thresholds=None, cells: int = CELLS) -> li
         ax.set(xlabel=view[5], ylabel=view[6], aspect="equal", title=view[7])
     fig.colorbar(mesh, ax=fig.axes, label=f"best worst-case {label} over single faults in the cell")
     fig.suptitle(f"{arm}: {total} configurations, task rows {atlas.meta['task']['rows']}")
-    paths.append(out_dir / "workspace.png")
-    fig.savefig(paths[-1], dpi=110)
+    figures["workspace.png"] = fig
 
     cols = min(4, singles.size)
     rws = -(-singles.size // cols)
@@ -219,8 +221,7 @@ def plot_atlas(atlas: Atlas, out_dir, thresholds=None, cells: int = CELLS) -> li
         ax.stairs(hist[j] / total, edges, fill=True)
         ax.set(title=f"joint {atlas.fault_sets[f][0]} locked", xlabel=label)
     fig.suptitle(f"{arm}: {label} per single fault (fraction of configurations)")
-    paths.append(out_dir / "histograms.png")
-    fig.savefig(paths[-1], dpi=110)
+    figures["histograms.png"] = fig
 
     t = np.linspace(0.0, float(edges[-1]), 101) if thresholds is None else np.asarray(thresholds, dtype=float)
     fractions = worst_fractions(atlas, t)
@@ -231,9 +232,13 @@ def plot_atlas(atlas: Atlas, out_dir, thresholds=None, cells: int = CELLS) -> li
     ax.set(xlabel=f"threshold on {label}", ylabel="fraction of configurations at or above", ylim=(0, 1.02))
     ax.legend()
     ax.grid(alpha=0.3)
-    paths.append(out_dir / "fractions.png")
-    fig.savefig(paths[-1], dpi=110)
-    return paths
+    figures["fractions.png"] = fig
+    # The three files are renamed into place together: an interrupted or failed write leaves the previous
+    # set (or none, and no folder this call created).
+    with output_dir(out_dir) as out, staged_files(out, figures) as parts:
+        for file, fig in figures.items():
+            fig.savefig(parts[file], format="png", dpi=110)
+    return [out / file for file in figures]
 
 
 __all__ = ["FaultRow", "fault_table", "plot_atlas", "tolerance_measure", "worst_fractions"]

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, MissingExtraError, StoreError, StoreMismatchError
+from .._output import atomic_write, check_output_dir, output_dir
+from ..errors import InputError, MissingExtraError, OutputError, StoreError, StoreMismatchError
 from .measures import MEASURES, Task
 
 FORMAT = 1
@@ -100,6 +101,12 @@ def _differences(old: dict, new: dict) -> list[str]:
 
 
 def _check_writable(parent: Path) -> None:
+    if not parent.exists():
+        try:
+            check_output_dir(parent)  # creatable: made by prepare, and removed again if the store is not created
+        except InputError as exc:
+            raise StoreError(f"cannot create the atlas store: {exc}") from None
+        return
     if not parent.is_dir():
         raise StoreError(f"cannot create the atlas store: {parent} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -107,6 +114,8 @@ def _check_writable(parent: Path) -> None:
 
 
 def _as_store_error(exc: OSError, path: Path) -> StoreError:
+    while isinstance(exc, OutputError) and isinstance(exc.__cause__, OSError):
+        exc = exc.__cause__  # atomic_write's, raised from the OSError that says why
     if exc.errno in (errno.ENOSPC, errno.EDQUOT):
         reason = "the disk is full"
     elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
@@ -200,7 +209,8 @@ def prepare(path, meta: dict, arm_n: int, overwrite: bool) -> Path:
                     f"{path} holds a different atlas ({'; '.join(diff)}): pass overwrite (--overwrite) to replace it")
             shutil.rmtree(path)
     _check_writable(path.parent)
-    _create(path, meta, arm_n)
+    with output_dir(path.parent):
+        _create(path, meta, arm_n)
     return path
 
 
@@ -250,9 +260,9 @@ def write_chunk(path: Path, index: int, q: np.ndarray, values: dict) -> None:
             group[name][rows] = values[name]
         table = pa.table({"config": np.arange(rows.start, rows.stop), **summary_columns(meta, values, q)})
         part = path / "summary" / f"part-{index:06d}.parquet"
-        tmp = part.with_suffix(f".tmp-{os.getpid()}")
-        pq.write_table(table, tmp, use_dictionary=False)  # dictionaries of unique floats cost 10x the write
-        os.replace(tmp, part)
+        # Dictionaries of unique floats cost 10x the write. No fsync: after a crash the chunk is computed
+        # again, its done flag being set after this file.
+        atomic_write(part, lambda f: pq.write_table(table, f, use_dictionary=False), binary=True, fsync=False)
         group["done"][index] = True
     except OSError as exc:
         raise _as_store_error(exc, path) from None

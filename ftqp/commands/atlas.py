@@ -137,14 +137,14 @@ def _check_run_options(args) -> None:
 
 
 def _plots_dir(text: str) -> Path:
+    """``--plots DIR``, checked before the report is computed; the folder is made when the plots are written."""
+    from .._output import check_output_dir
     from ..errors import InputError
 
-    path = Path(text)
     try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--plots {text}: cannot write there ({exc.strerror or exc})") from None
-    return path
+        return check_output_dir(text)
+    except InputError as exc:
+        raise InputError(f"--plots {text}: cannot write there: {exc}") from None
 
 
 def _missing(out) -> str:

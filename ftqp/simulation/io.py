@@ -3,7 +3,8 @@
 Every file is written to a temporary name in the output directory and then
 renamed with :func:`os.replace`, which is atomic on POSIX and Windows: a
 crash, a full disk or an exception while writing leaves no half-written result
-file under its final name, only nothing (or the previous complete file).
+file under its final name, only nothing (or the previous complete file), and
+no output directory that the failed call created.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 
 import ftqp
-from ftqp._output import atomic_write, check_output_dir
+from ftqp._output import atomic_write, check_output_dir, output_dir, staged_files
 
 from .results import SimulationResult
 
@@ -145,18 +146,27 @@ def save_result(res: SimulationResult, out_dir, scenario: str = "custom", settin
     The NPZ file holds every sample; the CSV file at most ``csv_max_rows``
     rows (every ``csv_stride``-th sample, recorded in ``metadata.json``), so
     that case III at ``dt = 1 ms`` gives a 7 MB rather than a 65 MB text file.
-    Returns the written paths by name. Each file is complete or absent.
+    Returns the written paths by name. The files are renamed into place
+    together: a failure or Ctrl-C leaves the previous set (or none, and no
+    folder this call made); an ``OSError`` (a full disk, no permission) is an
+    :class:`~ftqp.errors.OutputError`.
     """
-    out = check_output_dir(out_dir)
+    check_output_dir(out_dir)
+    names = ["timeseries.npz", *(["timeseries.csv"] if csv_file else []), "metadata.json", "metrics.json"]
+    with output_dir(out_dir) as out, staged_files(out, names) as parts:
+        _save_result(res, parts, scenario, settings, csv_file, csv_max_rows)
+    return {name: out / name for name in names}
+
+
+def _save_result(res, parts: dict[str, Path], scenario, settings, csv_file, csv_max_rows) -> None:
     series = time_series(res)
-    paths = {}
     stride = csv_stride(res.steps, csv_max_rows)
     settings = {**(settings or {}), "csv_stride": stride if csv_file else None}
 
     def npz(f):
         np.savez_compressed(f, **series)
 
-    paths["timeseries.npz"] = atomic_write(out / "timeseries.npz", npz, binary=True)
+    atomic_write(parts["timeseries.npz"], npz, binary=True)
     if csv_file:
         names, table = _csv_columns(series)
         table = table[::stride]
@@ -167,10 +177,9 @@ def save_result(res: SimulationResult, out_dir, scenario: str = "custom", settin
             csv.writer(f).writerow(names)
             f.write(buf.getvalue())
 
-        paths["timeseries.csv"] = atomic_write(out / "timeseries.csv", write_csv)
-    paths["metadata.json"] = write_json(out / "metadata.json", metadata_dict(res, scenario, settings))
-    paths["metrics.json"] = write_json(out / "metrics.json", metrics_dict(res, scenario))
-    return paths
+        atomic_write(parts["timeseries.csv"], write_csv)
+    write_json(parts["metadata.json"], metadata_dict(res, scenario, settings))
+    write_json(parts["metrics.json"], metrics_dict(res, scenario))
 
 
 __all__ = ["atomic_write", "check_output_dir", "metadata_dict", "metrics_dict", "save_result",

@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from .io import atomic_write
+from .._output import atomic_savefig, output_dir, staged_files
 from .results import SimulationResult
 
 HEALTHY = "#1f77b4"
@@ -84,7 +84,7 @@ def save_figure(fig, stem, formats: Sequence[str] = ("png", "svg"), dpi: int = 1
     paths = []
     for fmt in formats:
         path = Path(f"{stem}.{fmt}")
-        atomic_write(path, lambda f, fmt=fmt: fig.savefig(f, format=fmt, dpi=dpi), binary=True)
+        atomic_savefig(fig, path, format=fmt, dpi=dpi)
         paths.append(path)
     return paths
 
@@ -349,13 +349,21 @@ def plot_comparison(results: Sequence[SimulationResult], joints: Sequence[int] |
 
 
 def save_plots(res: SimulationResult, out_dir, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
-    """Draw the four figures of a run into ``out_dir``; returns the written paths."""
-    out = Path(out_dir)
-    paths = []
-    for stem, fn in [("joint_angles", plot_joint_angles), ("ee_velocity", plot_ee_velocity),
-                     ("snapshots", plot_snapshots), ("joint_velocities", plot_joint_velocities)]:
-        paths += save_figure(fn(res), out / stem, formats)
-    return paths
+    """Draw the four figures of a run into ``out_dir`` (created if missing); returns the written paths.
+
+    The files are renamed into place together: a failure or Ctrl-C leaves the
+    previous set (or none, and no folder this call made); an ``OSError`` is an
+    :class:`~ftqp.errors.OutputError`.
+    """
+    figures = {"joint_angles": plot_joint_angles, "ee_velocity": plot_ee_velocity, "snapshots": plot_snapshots,
+               "joint_velocities": plot_joint_velocities}
+    names = [f"{stem}.{fmt}" for stem in figures for fmt in formats]
+    with output_dir(out_dir) as out, staged_files(out, names) as parts:
+        for stem, draw in figures.items():
+            fig = draw(res)
+            for fmt in formats:
+                atomic_savefig(fig, parts[f"{stem}.{fmt}"], format=fmt, dpi=110)
+    return [out / name for name in names]
 
 
 __all__ = [
