@@ -394,3 +394,46 @@ def test_a_non_numeric_limit_is_named_with_its_value():
     with pytest.raises(LimitsError) as info:
         ftqp.Limits(qd_max="fast")
     assert str(info.value) == "qd_max must be a number or a numeric vector, got 'fast'"
+
+
+# ---------------------------------------------------------------- braking_speed's checks (ftqp.limits.braking_speed)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (([1.0, np.nan], 1.0, 0.1), "d contains NaN at joints [2] (1-based)"),
+        ((1.0, [1.0, np.nan], 0.1), "qdd_max contains NaN at joints [2] (1-based)"),
+        ((1.0, [2.0, np.inf], 0.1), "qdd_max must be finite, got inf at joints [2] (1-based)"),
+        ((1.0, None, 0.1), "d and qdd_max must be numbers or vectors of one length, got array(1.), None"),
+        ((None, 1.0, 0.1), "d and qdd_max must be numbers or vectors of one length, got None, array(1.)"),
+        (([1.0, 2.0], [1.0, 2.0, 3.0], 0.1),
+         "d and qdd_max must be numbers or vectors of one length, got array([1., 2.]), array([1., 2., 3.])"),
+        (([1.0, 2.0], [1.0], 0.1),
+         "d and qdd_max must be numbers or vectors of one length, got array([1., 2.]), array([1.])"),
+        (([0.0, -0.5, 0.5, 2.0], 1.0, 0.1), "d must be >= 0 (the distance to the limit), got [-0.5]"),
+        ((1.0, [1.0, 0.0, -2.0], 0.1), "qdd_max must be positive; got [0.0, -2.0] at joints [2, 3] (1-based)"),
+        ((1.0, 1.0, -0.1), "dt must be a positive finite number of seconds, got -0.1"),
+        ((1.0, 1.0, 0), "dt must be a positive finite number of seconds, got 0"),
+        ((1.0, 1.0, np.inf), "dt must be a positive finite number of seconds, got inf"),
+        ((1.0, 1.0, np.nan), "dt must be a positive finite number of seconds, got nan"),
+        ((1.0, 1.0, True), "dt must be a positive finite number of seconds, got True"),
+        ((1.0, 1.0, "0.1"), "dt must be a positive finite number of seconds, got '0.1'"),
+    ],
+)
+def test_braking_speed_names_each_bad_argument(args, message):
+    """Each bad argument of the public ``braking_speed``: a LimitsError whose one line names it and its value
+    (a distance of exactly 0 is allowed, so only the negative one is named)."""
+    with pytest.raises(LimitsError) as info:
+        braking_speed(*args)
+    assert str(info.value) == message
+
+
+def test_braking_speed_of_numbers_and_vectors_by_hand():
+    """``max(sqrt(2 a d) - a dt / 2, min(d / dt, a dt))``: a = 3, dt = 0.1, d = 2 gives sqrt(12) - 0.15; d = 0
+    gives 0; d = 0.01 (below one acceleration step) gives d / dt = 0.1; a scalar meets a vector of either."""
+    dt = 0.1
+    far = np.sqrt(12.0) - 0.15
+    assert float(braking_speed(2.0, 3.0, dt)) == pytest.approx(far, rel=1e-15)
+    np.testing.assert_allclose(braking_speed([2.0, 0.0, 0.01], 3.0, dt), [far, 0.0, 0.1], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(braking_speed(2.0, [3.0, 1.0], dt), [far, max(2.0 - 0.05, 0.1)], rtol=1e-15)
