@@ -237,3 +237,28 @@ def test_without_matplotlib_the_run_writes_its_data_and_says_why_there_are_no_pl
     assert sorted(p.name for p in out.iterdir()) == ["metadata.json", "metrics.json", "timeseries.csv",
                                                      "timeseries.npz"]
     assert json.loads((out / "metrics.json").read_text())["limit_violations"] > 0  # compensate breaks them
+
+
+def test_without_matplotlib_a_refused_run_prints_its_error_alone(tmp_path, monkeypatch, capsys):
+    """A second `ftqp simulate` into the same folder (no sim extra): the error, not the plots' note before it."""
+    from ftqp.commands import simulate as command
+
+    monkeypatch.setattr(command, "have_matplotlib", lambda: False)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.json").write_text("{}")
+    assert main(["simulate", "--scenario", "panda-limits", "--dt", "0.01", "--quiet", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("ftqp simulate: error: output directory") and "note" not in err
+
+
+def test_the_plots_module_without_matplotlib_is_a_missing_extra_error(monkeypatch):
+    import importlib
+    import sys
+
+    from ftqp.errors import MissingExtraError
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # what an install without the sim extra sees
+    monkeypatch.delitem(sys.modules, "ftqp.simulation.plots", raising=False)
+    with pytest.raises(MissingExtraError, match=r'needs matplotlib, the sim extra \(pip install "ftqp\[sim\]"\)'):
+        importlib.import_module("ftqp.simulation.plots")

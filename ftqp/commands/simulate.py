@@ -44,8 +44,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "faulty arm lock on a schedule and a controller (compensate: the paper's Eq. 56 every step; "
         "restart: Eq. 68; qp: the limit-aware QP; mpc: a receding-horizon plan within the limits) "
         "keeps the healthy arm's end-effector velocity. Writes "
-        "DIR/metrics.json, DIR/metadata.json, the time series (NPZ, CSV) and plots (PNG, SVG). Joints are "
-        "numbered 1..n, as in the paper (the Python API is 0-based).",
+        "DIR/metrics.json, DIR/metadata.json, the time series (NPZ, CSV) and, with the sim extra (matplotlib), "
+        "plots (PNG, SVG). Joints are numbered 1..n, as in the paper (the Python API is 0-based).",
     )
     p.add_argument("--scenario", default="paper", choices=("paper", "panda-limits"),
                    help="built-in scenario (default paper: case study III)")
@@ -78,8 +78,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--nominal", choices=("resolved", "joint"),
                    help="healthy controller: resolved-rate, or the joint reference fed forward (the paper's "
                    "literal reading; joint trajectories only). Default: the scenario's")
-    p.add_argument("--out", type=Path, help="output directory, written whole or not at all (default "
-                   "./ftqp-simulate-SCENARIO)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output directory, written whole or not at all "
+                   "(default ./ftqp-simulate-SCENARIO)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--no-csv", action="store_true", help="save the time series as NPZ only")
@@ -213,12 +213,13 @@ def run(args) -> int:
         make_controller("mpc", sc.arm, args.solver, args.horizon)  # rejects a bad horizon or plugin
     elif args.solver is not None:
         make_controller("qp", sc.arm, args.solver)  # rejects an unknown solver name
+    out = check_new_output_dir(args.out or Path(f"ftqp-simulate-{args.scenario}"), args.overwrite)
     plots = not args.no_plots and have_matplotlib()
     if not args.no_plots and not plots:
-        # The data and metrics are the results; the figures are the sim extra's. Say so and go on.
+        # The data and metrics are the results; the figures are the sim extra's. Say so (after the checks
+        # above: a refused run prints its error alone) and go on.
         print("ftqp simulate: note: no plots, matplotlib is not installed (pip install 'ftqp[sim]'; "
               "--no-plots silences this)", file=sys.stderr)
-    out = check_new_output_dir(args.out or Path(f"ftqp-simulate-{args.scenario}"), args.overwrite)
     controllers = ["compensate", "qp", "restart"] if args.controller == "all" else [args.controller]
     steps = round(sc.trajectory.duration / sc.dt) + 1
     results = []

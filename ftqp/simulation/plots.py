@@ -18,8 +18,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.figure import Figure
+
+from ..errors import MissingExtraError
+
+try:
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure
+except ImportError as exc:  # the sim extra: a typed error that names it, not numpy's or matplotlib's
+    raise MissingExtraError(f"ftqp.simulation.plots needs matplotlib, the sim extra (pip install \"ftqp[sim]\"): "
+                            f"{exc}") from None
 
 from .._output import atomic_savefig, output_dir, staged_files
 from .results import SimulationResult
