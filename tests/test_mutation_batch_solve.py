@@ -2,9 +2,10 @@
 
 The paths of the call are each taken on purpose: single faults (only the healthy columns go into the
 active-set method), mixed numbers of faults, limits given as one ``Limits``, as a list of ``Limits`` of the
-right size, and as a list with ``None`` and other sizes; the batch alone (``fallback=False``) and its
-bounds rule (``_active_within`` against :meth:`ftqp.QPProblem.active` written out). docs/testing.md,
-"Mutation testing".
+right size, as a list with ``None`` and other sizes, and as a ``BatchLimits`` (with an infeasible member and the
+fallback); the batch alone (``fallback=False``) and its bounds rule (``_active_within`` against
+:meth:`ftqp.QPProblem.active` written out); a closed form exactly on its bounds (the fast path); one-row tasks and
+one-joint arms; the result's dtypes and the ``max_steps`` message. docs/testing.md, "Mutation testing".
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import pytest
 
 import ftqp
 from ftqp import MemberStatus
-from ftqp.errors import LimitsError, ShapeError
+from ftqp.errors import InfeasibleBoundsError, InputError, LimitsError, ShapeError
 from ftqp.qp import batch_solve
 
 
@@ -161,3 +162,94 @@ def test_batch_limits_of_the_wrong_size_are_named():
         ftqp.solve_batch(J, qd, mask, ftqp.BatchLimits(dqd_max=np.full((4, 6), 0.3)))
     with pytest.raises(ShapeError, match="limits holds 3 members for 4"):
         ftqp.solve_batch(J, qd, mask, ftqp.BatchLimits(dqd_max=np.full((3, 5), 0.3)))
+
+
+def test_batch_limits_every_member_as_solve_with_an_infeasible_one_and_the_fallback():
+    """A ``BatchLimits`` of (B, n) arrays: each member as ``ftqp.solve`` with ``limits[i]`` (its row as a ``Limits``),
+    also when handed to ``ftqp.solve`` (no step allowed); member 2's acceleration and velocity-change limits exclude
+    each other on joint 4 (1-based): it alone is ``INFEASIBLE``, with ``ftqp.solve``'s error naming the joint."""
+    rng, J, qd, mask = _stack(8, 12, 2, 5, (1, 2))
+    mask[2] = [True, False, False, False, False]
+    u_cf = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1, keepdims=True)
+    qd_prev = qd.copy()
+    qd_prev[2, 3] += 1.0
+    limits = ftqp.BatchLimits(dqd_max=rng.uniform(0.3, 0.9, (12, 5)) * u_cf, qd_prev=qd_prev, qdd_max=400.0, dt=1e-3)
+    assert limits.members == 12
+    ok = [i for i in range(12) if i != 2]
+    with pytest.raises(InfeasibleBoundsError) as info:
+        ftqp.solve(J[2], qd[2], [0], limits[2])
+    for steps in (None, 0):
+        res = ftqp.solve_batch(J, qd, mask, limits, max_steps=steps)
+        assert list(res.infeasible) == [2] and res.infeasible[2].joints == [3]
+        assert str(res.infeasible[2]) == str(info.value) and "joint 4" in str(info.value)
+        assert "\n" not in str(info.value)
+        assert res.status[2] is MemberStatus.INFEASIBLE and np.isnan(res.u[2]).all() and (res.active[2] == 0).all()
+        _assert_as_solve(_take(res, ok), J[ok], qd[ok], mask[ok], [limits[i] for i in ok])
+        assert (~res.fast_path[ok]).sum() >= 6
+        if steps == 0:
+            assert res.fell_back[ok].sum() >= 3 and not res.fell_back[2]
+    # One row of (n,) options for every member (members None): the same bounds for all, as one shared Limits.
+    shared = ftqp.BatchLimits(dqd_max=np.full(5, 0.3), qd_max=np.full(5, 1.1))
+    assert shared.members is None
+    res = ftqp.solve_batch(J, qd, mask, shared, max_steps=0)
+    _assert_as_solve(res, J, qd, mask, ftqp.Limits(dqd_max=np.full(5, 0.3), qd_max=np.full(5, 1.1)))
+    assert res.fell_back.sum() >= 3
+
+
+def test_a_closed_form_on_its_bounds_is_answered_on_the_fast_path():
+    """Bounds through the closed form itself (``dqd_max = |u|``, exactly): it lies within them, so it is the answer
+    (fast path, no step), every healthy joint on the bound of its sign (``QPProblem.active``'s rule); on half the
+    members only joint 1 (0-based) touches its bound, the others keep room."""
+    _, J, qd, mask = _stack(9, 16, 2, 5, (1, 2))
+    free = ftqp.solve_batch(J, qd, mask)
+    u0 = free.u
+    assert (np.abs(u0[~mask]) > 1e-3).all()
+    room = np.where(np.arange(16)[:, None] % 2 == 1, 2.0, 1.0) * np.ones((1, 5))
+    room[:, 1] = 1.0
+    limits = [ftqp.Limits(dqd_max=np.where(mask[i], 1.0, np.abs(u0[i]) * room[i])) for i in range(16)]
+    res = ftqp.solve_batch(J, qd, mask, limits)
+    assert res.fast_path.all() and (res.iterations == 0).all() and res.certified.all() and not res.fell_back.any()
+    np.testing.assert_array_equal(res.u, u0)
+    want = np.where(mask | (room > 1.0), 0, np.sign(u0)).astype(np.int8)
+    np.testing.assert_array_equal(res.active, want)
+    for i in range(16):
+        one = ftqp.solve(J[i], qd[i], np.flatnonzero(mask[i]).tolist(), limits[i])
+        np.testing.assert_allclose(res.u[i], one.u, rtol=0, atol=1e-9 * np.abs(one.u).max())
+
+
+def test_the_result_arrays_have_their_documented_dtypes():
+    """``active`` int8, ``iterations`` integers, ``fast_path`` and ``fell_back`` booleans, ``status`` MemberStatus
+    objects: without limits, with limits, the batch alone and with the fallback."""
+    rng, J, qd, mask = _stack(10, 20, 2, 5, (1, 2))
+    limits = _limits_cutting_the_closed_form(rng, J, qd, mask)
+    runs = [ftqp.solve_batch(J, qd, mask), ftqp.solve_batch(J, qd, mask, limits),
+            ftqp.solve_batch(J, qd, mask, limits, max_steps=0), ftqp.solve_batch(J, qd, mask, limits, max_steps=0,
+                                                                               fallback=False)]
+    assert runs[2].fell_back.any() and (runs[3].status == MemberStatus.UNCERTIFIED).any()
+    for res in runs:
+        assert res.active.dtype == np.int8 and res.active.shape == (20, 5)
+        assert res.iterations.dtype.kind == "i" and res.fast_path.dtype == bool and res.fell_back.dtype == bool
+        assert all(type(s) is MemberStatus for s in res.status) and res.certified.dtype == bool
+
+
+def test_one_row_tasks_and_one_joint_arms():
+    """``m = 1`` (a one-row task) and ``n = 1`` (one joint, healthy) are valid stacks: each member as ``ftqp.solve``;
+    a Jacobian with no column is refused by shape first."""
+    rng, J, qd, mask = _stack(11, 12, 1, 4, (1, 2))
+    limits = _limits_cutting_the_closed_form(rng, J, qd, mask)
+    res = ftqp.solve_batch(J, qd, mask, limits)
+    _assert_as_solve(res, J, qd, mask, limits)
+    assert (~res.fast_path).sum() >= 4
+    J1 = rng.standard_normal((6, 2, 1))
+    qd1, mask1 = rng.uniform(-1.0, 1.0, (6, 1)), np.zeros((6, 1), dtype=bool)
+    lim1 = ftqp.Limits(dqd_max=0.5)
+    _assert_as_solve(ftqp.solve_batch(J1, qd1, mask1, lim1), J1, qd1, mask1, lim1)
+    with pytest.raises(ShapeError, match=r"^J must have at least one row and one column, got shape \(4, 3, 0\)$"):
+        ftqp.solve_batch(np.zeros((4, 3, 0)), np.zeros((4, 0)), np.zeros((4, 0), dtype=bool))
+
+
+def test_max_steps_is_named_in_its_error():
+    _, J, qd, mask = _stack(12, 3, 2, 4, (1,))
+    for steps, shown in ((-1, "-1"), (2.5, "2.5"), (True, "True")):
+        with pytest.raises(InputError, match=rf"^max_steps must be a whole number of at least 0, got {shown}$"):
+            ftqp.solve_batch(J, qd, mask, max_steps=steps)
