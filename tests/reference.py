@@ -296,10 +296,18 @@ def brute_force(A, b, lb, ub, *, max_h: int = BRUTE_FORCE_MAX_H) -> Reference:
             candidates.append((float(np.linalg.norm(A @ u - b)), float(np.linalg.norm(u)), u))
     if not candidates:
         raise RuntimeError("brute force found no feasible face (a bug in the reference)")
-    best = min(c[0] for c in candidates)
-    # Rounding of a residual: a few eps of its terms (||A|| ||u|| + ||b||).
-    slack = 1e-12 * (np.linalg.norm(A, 2) * u_scale + np.linalg.norm(b)) + 1e-12 * best
-    jump, norm, u = min((c for c in candidates if c[0] <= best + slack), key=lambda c: c[1])
+    best_jump, best_norm, _ = min(candidates, key=lambda c: c[0])
+    # Rounding of a residual: a few eps of its terms (||A|| ||u|| + ||b||), for the two points compared (a face
+    # point's own error moves its jump only to second order: the jump is stationary in its free joints). The
+    # candidates' own size, not the unconstrained optimum's: in a box far smaller than pinv(A) b, jumps of faces
+    # differ by 1e-12 ||b|| and less, and a slack from pinv(A) b (or of 1e-12 ||b||) would call them ties.
+    a_norm, b_norm = np.linalg.norm(A, 2), np.linalg.norm(b)
+    rounding = 64 * max(A.shape) * np.finfo(float).eps
+
+    def tie(c) -> bool:
+        return c[0] <= best_jump + rounding * (a_norm * (c[1] + best_norm) + b_norm + best_jump)
+
+    jump, norm, u = min((c for c in candidates if tie(c)), key=lambda c: c[1])
     return Reference(u=u, jump=jump, norm=norm, route="brute force")
 
 

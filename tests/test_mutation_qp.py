@@ -177,37 +177,80 @@ def _optimum():
     return ref.u
 
 
+def _undetermined(u, optimum):
+    """How far the jump's rounding leaves u undetermined: ``64 max(m, h) eps ||J||_F max|u| / sigma_min``."""
+    rounding = 64 * 4 * np.finfo(float).eps * np.linalg.norm(_J) * max(np.abs(u).max(), np.abs(optimum).max())
+    return rounding / np.linalg.svd(_J, compute_uv=False)[-1]
+
+
 def test_certify_accepts_the_optimum_and_measures_the_distance_to_it():
     u = _optimum()
     verdict = kkt.certify(_J, _BV, *_BOX, u)
     assert verdict.certified and verdict.distance < 1e-15 and 0.0 <= verdict.dual_violation <= 1.0
-    scale = 1.0 + 0.3  # 1 + max|u*|
-    for delta, certified in [(0.5e-7, True), (3e-7, False)]:
+    scale = 0.3 + 0.6  # max|u*| + min(s_u, the joint's box width): s_u = 1, the width 0.6
+    for delta, certified in [(0.5e-7, True), (1.5e-7, False)]:
         moved = u.copy()
         moved[2] += delta  # the free joint: the same face, a point off its optimum
         verdict = kkt.certify(_J, _BV, *_BOX, moved)
         assert verdict.certified is certified
-        assert verdict.distance == pytest.approx(delta / scale, rel=1e-6)
+        expected = (delta - _undetermined(moved, u)) / scale
+        assert verdict.distance == pytest.approx(expected, rel=1e-9)
+        assert verdict.dual_violation <= 1.0  # the optimum's face, read off u
+
+
+def test_certify_measures_against_the_box_not_the_velocity_scale():
+    """Every box 2e-9 wide (normalised): the distance's terms are the optimum's size and that width, so
+    the optimum moved by 1e-6 of them is refused (against the velocity scale, 1, it would be 1e-15) and by
+    0.5e-7 accepted."""
+    lb, ub = np.full(4, -1e-9), np.full(4, 1e-9)
+    assert Scaling.of(_J, _BV, lb, ub) == Scaling(1.0, 1.0, 1.5, 1.5)
+    ref = brute_force(_J, _BV, lb, ub)
+    assert kkt.certify(_J, _BV, lb, ub, ref.u).certified
+    scale = np.abs(ref.u).max() + 2e-9
+    for joint in range(4):
+        for fraction, certified in [(1e-6, False), (0.5e-7, True)]:
+            moved = ref.u.copy()
+            moved[joint] -= np.sign(moved[joint]) * fraction * scale  # inwards: every joint is on a bound
+            verdict = kkt.certify(_J, _BV, lb, ub, moved)
+            expected = (fraction * scale - _undetermined(moved, ref.u)) / scale
+            assert verdict.certified is certified and verdict.distance == pytest.approx(expected, rel=1e-6)
 
 
 @pytest.mark.parametrize(("joint", "side"), [(0, 1.0), (1, -1.0)])
 def test_certify_refuses_a_point_outside_the_box_beyond_rtol(joint, side):
     u = _optimum()
-    tol = kkt.CERTIFY_RTOL * (1.0 + 0.3)
+    tol = kkt.CERTIFY_RTOL * (0.3 + 0.6)  # rtol (max|u| + min(s_u, the box width))
     inside = u.copy()
     inside[joint] += side * 0.9 * tol  # outside the box, but within the tolerance: still the optimum
     assert kkt.certify(_J, _BV, *_BOX, inside).certified
     outside = u.copy()
-    outside[joint] += side * 1.5 * tol
+    outside[joint] += side * 1.1 * tol
     assert kkt.certify(_J, _BV, *_BOX, outside) == kkt.Verdict(False, math.inf, math.inf)
 
 
-def test_certify_refuses_a_wrong_face_without_stepping_off_it():
-    """Joint 3 held at its upper bound: its multiplier has the wrong sign, and ``certify`` takes no step."""
+def test_certify_refuses_a_wrong_face_and_measures_from_the_optimum():
+    """Joint 3 held at its upper bound: its multiplier has the wrong sign, so u's face is no optimum's
+    (``dual_violation`` inf), and the distance is to the optimum that the steps from it reach."""
     u = _optimum()
     wrong = u.copy()
     wrong[2] = 0.3
-    assert kkt.certify(_J, _BV, *_BOX, wrong) == kkt.Verdict(False, math.inf, math.inf)
+    verdict = kkt.certify(_J, _BV, *_BOX, wrong)
+    assert not verdict.certified and verdict.dual_violation == math.inf
+    assert verdict.distance == pytest.approx((0.3 - u[2] - _undetermined(wrong, u)) / 0.9, rel=1e-9)
+
+
+def test_certify_refuses_a_jump_above_the_optimum_that_the_distance_allows():
+    """An ill-conditioned J_H whose optimum is 1e6 velocity scales: 1e-8 of it along the large singular
+    direction is within the distance but raises the jump by 1e-2 ||b||."""
+    U, V = np.eye(2), np.array([[0.6, -0.8], [0.8, 0.6]])
+    J = U @ np.diag([1.0, 1e-7]) @ V.T
+    b = np.array([0.0, 0.1])  # u = pinv(J) b = 1e6 V[:, 1]: no bound active
+    lb, ub = np.full(2, -1e7), np.full(2, 1e7)
+    u = np.linalg.pinv(J) @ b
+    assert kkt.certify(J, b, lb, ub, u).certified
+    moved = u + 1e-8 * np.abs(u).max() * V[:, 0]
+    verdict = kkt.certify(J, b, lb, ub, moved)
+    assert verdict.distance <= kkt.CERTIFY_RTOL and not verdict.certified
 
 
 def test_certify_with_nothing_lost_takes_its_scale_from_the_box():

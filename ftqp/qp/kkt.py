@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validation import as_bounds, as_float_array, as_vector, number
+from ..closed_form import default_rtol
 from ..errors import InputError, ShapeError
 from . import activeset
 from .scaling import Scaling
@@ -110,12 +111,14 @@ class Verdict:
     Attributes
     ----------
     certified : bool
-        ``u`` is the certified lexicographic optimum to :data:`CERTIFY_RTOL`.
+        ``u`` is the certified lexicographic optimum to ``rtol`` (:data:`CERTIFY_RTOL`).
     distance : float
-        ``max|u - u*| / (s_u + max|u*|)``, with ``u*`` the optimum on ``u``'s face
-        (``inf`` when ``u`` is outside the box beyond ``rtol`` or that face's optimum is not certified).
+        ``max_i |u_i - u*_i| / (max|u*| + min(s_u, ub_i - lb_i))``: ``u*`` the certified optimum, ``s_u`` the
+        velocity scale (``inf`` when ``u`` is outside the box beyond ``rtol`` times that scale or no optimum was
+        certified).
     dual_violation : float
-        The face's largest normalised wrong-sign multiplier over its tolerance.
+        The largest normalised wrong-sign multiplier over its tolerance on the face read off ``u`` (``inf``
+        when that face's optimum is not certified as it is: ``u`` is then on no optimal face).
     """
 
     certified: bool
@@ -124,16 +127,19 @@ class Verdict:
 
 
 CERTIFY_RTOL = 1e-7
-"""How close (relative) a correction must be to its face's certified optimum for :func:`certify` to accept it."""
+"""How close (relative) a correction must be to the certified optimum for :func:`certify` to accept it."""
 
 
 def certify(J_H, b, lb, ub, u, rtol: float = CERTIFY_RTOL) -> Verdict:
     """Whether ``u`` is the lexicographic optimum of ``min ||J_H u - b||, then min ||u||`` within the box.
 
-    The face is read off ``u`` (joints within tolerance of a bound are held),
-    solved exactly and checked by ftqp's certificate (no active-set steps):
-    ``u`` passes when that face's optimum is certified and ``u`` lies within
-    ``rtol`` of it, relative to the problem's velocity scale. Scale-invariant.
+    The face is read off ``u`` (joints within tolerance of a bound are held)
+    and ftqp's active-set method goes from it to the certified optimum ``u*``
+    (no step when ``u``'s face is the optimum's). ``u`` passes when it is in
+    the box and within ``rtol`` of ``u*`` in the distance of
+    :class:`Verdict`, and its jump exceeds ``u*``'s by at most ``rtol ||b||``
+    plus the jump's rounding (docs/qp.md, "What certified means").
+    Scale-invariant.
 
     Raises
     ------
@@ -153,19 +159,52 @@ def certify(J_H, b, lb, ub, u, rtol: float = CERTIFY_RTOL) -> Verdict:
     return certify_unchecked(J_H, b, lb, ub, u, number(rtol, "rtol", positive=True))
 
 
+def _unit(lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """Each joint's absolute term of the distance: its box width, at most the velocity scale (1 here)."""
+    width = ub - lb
+    return np.where(width < 1.0, width, 1.0)  # an infinite width (no bound) too: 1
+
+
+def _sigma_min(J: np.ndarray) -> float:
+    """The smallest singular value of ``J`` above the rank threshold of :func:`ftqp.closed_form` (1 if none)."""
+    s = np.linalg.svd(J, compute_uv=False)
+    kept = s[s > default_rtol(*J.shape) * s[0]] if s.size and s[0] > 0 else s[:0]
+    return float(kept[-1]) if kept.size else 1.0
+
+
 def certify_unchecked(J_H, b, lb, ub, u, rtol: float = CERTIFY_RTOL) -> Verdict:
     """:func:`certify` without its input checks, for :func:`ftqp.solve`, whose arrays are checked once."""
     scaling = Scaling.of(J_H, b, lb, ub)
     J, bn, lbn, ubn = scaling.problem(J_H, b, lb, ub)
     un = np.asarray(u) / scaling.velocity
-    if np.any(un < lbn - rtol * (1 + _inf_norm(un))) or np.any(un > ubn + rtol * (1 + _inf_norm(un))):
+    size = _inf_norm(un)
+    unit = _unit(lbn, ubn)
+    slack = rtol * (size + unit)
+    if np.any(un < lbn - slack) or np.any(un > ubn + slack):
         return Verdict(False, math.inf, math.inf)
-    point = activeset.solve(J, bn, lbn, ubn, activeset.guess_active(un, lbn, ubn), steps=0)
+    act = activeset.guess_active(un, lbn, ubn)
+    point = activeset.solve(J, bn, lbn, ubn, act, steps=0)
+    dual = math.inf if point is None else point.dual_violation
     if point is None:
-        return Verdict(False, math.inf, math.inf)
-    distance = _inf_norm(un - point.u) / (1.0 + _inf_norm(point.u))
-    certified = distance <= rtol  # pragma: no mutate (equivalent: < differs only on an exact tie)
-    return Verdict(certified, distance, point.dual_violation)
+        # u's face is not the optimum's as read (a joint held in a box narrower than the guess's tolerance, or
+        # multipliers that are rounding on a degenerate face): the method's steps find the optimum's.
+        point = activeset.solve(J, bn, lbn, ubn, act, np.minimum(np.maximum(un, lbn), ubn))
+        if point is None:
+            return Verdict(False, math.inf, math.inf)
+    optimum = point.u
+    top = _inf_norm(optimum)
+    # The rounding of a jump, and how far it leaves u undetermined along J_H's smallest singular direction.
+    rounding = 64.0 * default_rtol(*J.shape) * math.hypot(*J.ravel().tolist()) * max(size, top)
+    excess = np.maximum(np.abs(un - optimum) - rounding / _sigma_min(J), 0.0)
+    scale = top + unit  # 0 only for a joint whose box is the point 0 when u* = 0: any excess is then infinite
+    distance = _inf_norm(np.divide(excess, scale, out=np.where(excess > 0, math.inf, 0.0), where=scale > 0))
+    # The distance bounds the jump's excess by ||J|| max|u*|, loose where max|u*| is far above the velocity scale
+    # (ill-conditioned J_H): the jump is compared too, to rtol ||b|| plus its rounding (docs/qp.md).
+    w = J.dot(un) - bn
+    jump, least = math.sqrt(float(w.dot(w))), math.sqrt(float(point.w.dot(point.w)))
+    b_norm = math.hypot(*bn.tolist())
+    certified = distance <= rtol and jump <= least + rtol * b_norm + rounding
+    return Verdict(certified, distance, dual)
 
 
 __all__ = ["CERTIFY_RTOL", "Verdict", "certify", "residuals", "scaled_violation"]
