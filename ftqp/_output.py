@@ -74,7 +74,7 @@ def output_dir(path) -> Iterator[Path]:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         _remove_empty(absent)
-        raise OutputError(f"cannot create output directory {str(out)!r}: {_reason(exc)}") from None
+        raise OutputError(f"cannot create output directory {str(out)!r}: {exc.strerror or exc}") from exc
     try:
         yield out
     except BaseException as exc:

@@ -52,7 +52,7 @@ def store(tmp_path_factory):
     ("extra", "message"),
     [
         (["--thresholds", "0.2,nan"], "--thresholds must be finite numbers"),
-        (["--plots", "/proc/no/such/dir"], "--plots /proc/no/such/dir: cannot write there"),
+        (["--plots", "/proc/no/such/dir"], "--plots: cannot create output directory '/proc/no/such/dir': "),
     ],
 )
 def test_bad_show_options_are_one_line(store, tmp_path, capsys, extra, message):

@@ -49,9 +49,17 @@ MODULE_CALLS = {("os", "replace"), ("os", "rename"), ("os", "open"), ("os", "fdo
                 ("tempfile", "NamedTemporaryFile"), ("tempfile", "mkstemp"), ("gzip", "open")}
 
 
+HELPER_CALLS = {"atomic_write", "atomic_write_text", "atomic_savefig", "output_dir", "staged_files",
+                "staged_output_dir"}
+"""The writing helpers of ftqp/_output.py: a new writer built on them needs an entry as well."""
+
+
 def _writes(call: ast.Call) -> str | None:
-    """The name of the write primitive ``call`` is, or None."""
+    """The name of the write primitive or writing helper ``call`` is, or None."""
     f = call.func
+    name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
+    if name in HELPER_CALLS:
+        return name
     if isinstance(f, ast.Name) and f.id == "open":
         mode = call.args[1] if len(call.args) > 1 else next((k.value for k in call.keywords if k.arg == "mode"), None)
         return "open" if isinstance(mode, ast.Constant) and set(str(mode.value)) & set("wax+") else None
@@ -86,6 +94,8 @@ def scan() -> set[str]:
 
 HELPERS = "the shared helpers of ftqp/_output.py"
 STAGED = "into a temporary path of _output.staged_files, renamed into place with the set"
+SCRIPT = ("a benchmark script's result (python -m benchmarks.*, a developer's command, run by hand: its writes "
+          "go through the helpers; its long runs are not part of the test suite)")
 SCRIPT_DIR = ("a benchmark script's results folder, made after the run and just before its atomic writes "
               "(python -m benchmarks.*: a developer's command, rerun rather than resumed)")
 
@@ -127,6 +137,40 @@ SITES: dict[str, tuple[str, tuple[str, ...]]] = {
     "benchmarks/report.py::write_csv: open": (STAGED, ("bench",)),
     "benchmarks/report.py::plot_time_vs_joints: savefig": (STAGED, ("bench",)),
     "benchmarks/report.py::_write_report: write_text": (STAGED, ("bench",)),
+    "benchmarks/report.py::write_report: output_dir": (HELPERS, ("bench",)),
+    "benchmarks/report.py::write_report: staged_files": (HELPERS, ("bench",)),
+    "ftqp/_output.py::atomic_savefig: atomic_write": (HELPERS, ("save_plots", "save_figure", "simulate")),
+    "ftqp/_output.py::atomic_write_text: atomic_write": (HELPERS, ()),
+    "ftqp/atlas/report.py::plot_atlas: output_dir": (HELPERS, ("atlas show --plots",)),
+    "ftqp/atlas/report.py::plot_atlas: staged_files": (HELPERS, ("atlas show --plots",)),
+    "ftqp/atlas/store.py::prepare: output_dir": (
+        "the store's missing parent folders, removed if the store is not created", ("atlas",)),
+    "ftqp/atlas/store.py::write_chunk: atomic_write": (HELPERS, ("atlas",)),
+    "ftqp/commands/simulate.py::run: staged_output_dir": (HELPERS, ("simulate",)),
+    "ftqp/simulation/io.py::_save_result: atomic_write": (HELPERS, ("save_result", "simulate")),
+    "ftqp/simulation/io.py::save_result: output_dir": (HELPERS, ("save_result",)),
+    "ftqp/simulation/io.py::save_result: staged_files": (HELPERS, ("save_result", "simulate")),
+    "ftqp/simulation/io.py::write_json: atomic_write": (HELPERS, ("write_json", "save_result", "simulate")),
+    "ftqp/simulation/plots.py::save_figure: atomic_savefig": (HELPERS, ("save_figure", "simulate")),
+    "ftqp/simulation/plots.py::save_figure: staged_files": (HELPERS, ("save_figure", "simulate")),
+    "ftqp/simulation/plots.py::save_plots: atomic_savefig": (HELPERS, ("save_plots", "simulate")),
+    "ftqp/simulation/plots.py::save_plots: output_dir": (HELPERS, ("save_plots",)),
+    "ftqp/simulation/plots.py::save_plots: staged_files": (HELPERS, ("save_plots", "simulate")),
+    "benchmarks/atlas_optimum.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/atlas_throughput.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/controller_report.py::plot: atomic_savefig": (SCRIPT, ()),
+    "benchmarks/controller_report.py::write_report: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/controllers.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/docs_runs.py::_copy: atomic_write": (SCRIPT, ()),
+    "benchmarks/docs_runs.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/jacobian_throughput.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/mpc_panda.py::figure: atomic_savefig": (SCRIPT, ()),
+    "benchmarks/mpc_panda.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/mpc_speed.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/overhead.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/qp_batch.py::main: atomic_write_text": (SCRIPT, ()),
+    "benchmarks/qp_batch.py::plot: atomic_savefig": (SCRIPT, ()),
+    "benchmarks/qpbenchmark_crosscheck.py::main: atomic_write_text": (SCRIPT, ()),
     "benchmarks/atlas_throughput.py::_one_run: tempfile.mkdtemp": ("a scratch store, removed", ()),
     "benchmarks/atlas_throughput.py::chunk_costs: tempfile.mkdtemp": ("a scratch store, removed", ()),
     "benchmarks/atlas_throughput.py::main: tempfile.mkdtemp": ("a scratch store, removed", ()),
@@ -218,6 +262,16 @@ def _save_plots(target: Path):
     return save_plots(_sim_result(), target)
 
 
+def _save_figure(target: Path):
+    from matplotlib.figure import Figure
+
+    from ftqp.simulation.plots import save_figure
+
+    fig = Figure()
+    fig.add_subplot().plot([0, 1], [1, 0])
+    return save_figure(fig, target)
+
+
 def _bench(target: Path) -> int:
     from ftqp.commands.bench import suite_root
 
@@ -248,6 +302,8 @@ WRITERS: dict[str, Writer] = {
     "write_json": Writer(_write_json, "metrics.json", ("json", "dump"), folders=False),
     "save_result": Writer(_save_result, "run", ("numpy", "savez_compressed")),
     "save_plots": Writer(_save_plots, "plots", ("matplotlib.figure.Figure", "savefig"), at=3, extra="matplotlib"),
+    "save_figure": Writer(_save_figure, "figure", ("matplotlib.figure.Figure", "savefig"), at=2,
+                          extra="matplotlib", folders=False),
     "simulate": Writer(lambda t: main([*SIM, "--out", str(t)]), "run", ("matplotlib.figure.Figure", "savefig"),
                        at=2, command="ftqp simulate", extra="matplotlib"),
     "bench": Writer(_bench, "bench", ("matplotlib.figure.Figure", "savefig"), command="ftqp bench",
@@ -315,7 +371,7 @@ def whole(writer, tmp_path_factory):
     folder = tmp_path_factory.mktemp("whole")
     result = writer.run(folder / writer.target)
     assert result in (None, 0) or isinstance(result, (Path, dict, list)), result
-    assert (folder / writer.target).exists()
+    assert any(folder.iterdir())
     assert not [p for p in folder.rglob("*") if ".tmp" in p.name or ".partial" in p.name]
     return folder
 

@@ -144,7 +144,7 @@ def _plots_dir(text: str) -> Path:
     try:
         return check_output_dir(text)
     except InputError as exc:
-        raise InputError(f"--plots {text}: cannot write there: {exc}") from None
+        raise InputError(f"--plots: {exc}") from None
 
 
 def _missing(out) -> str:

@@ -87,13 +87,17 @@ def _decimate(res: SimulationResult, max_points: int = 4000) -> np.ndarray:
 
 
 def save_figure(fig, stem, formats: Sequence[str] = ("png", "svg"), dpi: int = 110) -> list[Path]:
-    """Save ``fig`` as ``stem.png`` / ``stem.svg`` atomically and close it."""
-    paths = []
-    for fmt in formats:
-        path = Path(f"{stem}.{fmt}")
-        atomic_savefig(fig, path, format=fmt, dpi=dpi)
-        paths.append(path)
-    return paths
+    """Save ``fig`` as ``stem.png`` / ``stem.svg`` into the existing folder of ``stem``; returns the paths.
+
+    The files are renamed into place together: a failure or Ctrl-C leaves the
+    previous ones (or none); an ``OSError`` is an :class:`~ftqp.errors.OutputError`.
+    """
+    stem = Path(stem)
+    names = [f"{stem.name}.{fmt}" for fmt in formats]
+    with staged_files(stem.parent, names) as parts:
+        for name, fmt in zip(names, formats, strict=True):
+            atomic_savefig(fig, parts[name], format=fmt, dpi=dpi)
+    return [stem.parent / name for name in names]
 
 
 def _locks_text(res: SimulationResult) -> str:
