@@ -90,6 +90,18 @@ def test_certify_refuses_the_optimum_moved_by_1e_6_of_its_size(problems):
     assert checked > 50
 
 
+def test_certify_in_a_box_a_millionth_of_the_velocity_scale():
+    """J = I, b = (1e6, 0), |u| <= 0.01: the optimum (0.01, 0) (the box's corner nearest b, then the least
+    norm) is accepted; 1e-4 off it on the free joint is refused (the velocity scale, 7e5, would allow 0.07)."""
+    J, b, lb, ub = np.eye(2), np.array([1e6, 0.0]), np.full(2, -0.01), np.full(2, 0.01)
+    ref = reference.brute_force(J, b, lb, ub)
+    np.testing.assert_array_equal(ref.u, [0.01, 0.0])
+    assert kkt.certify(J, b, lb, ub, ref.u).certified
+    for off in ([0.01, 1e-4], [0.01 - 1e-4, 0.0]):
+        verdict = kkt.certify(J, b, lb, ub, np.array(off))
+        assert not verdict.certified and verdict.distance == pytest.approx(1e-4 / 0.03, rel=1e-9)
+
+
 def _transformed(p, u, rng):
     """Powers of two on J_H, b and the velocities, and a permutation of the joints."""
     kj, ku = int(rng.integers(-40, 41)), int(rng.integers(-40, 41))

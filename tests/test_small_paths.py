@@ -15,7 +15,7 @@ import ftqp
 from ftqp import Limits
 from ftqp._validation import as_float_array
 from ftqp.errors import NonFiniteError
-from ftqp.qp import activeset, multipliers
+from ftqp.qp import activeset, kkt, multipliers
 from ftqp.qp.linalg import Face
 
 from .reference import brute_force
@@ -129,6 +129,8 @@ def test_solve_is_certified_and_equals_brute_force_and_the_numpy_branch(monkeypa
         assert res.certified
         prob = res.problem
         u_H = res.u[list(prob.healthy)]
+        # The benchmark's success test accepts it too (it refused problems 21 and 45, at cond(J_H) 1.4e9).
+        assert kkt.certify(prob.J_H, prob.b, prob.lb, prob.ub, u_H).certified
         ref = brute_force(prob.J_H, prob.b, prob.lb, prob.ub)
         assert res.jump_norm <= ref.jump + 1e-9 * (np.linalg.norm(prob.b) + ref.jump)
         # The size of a correction: the reference's, or the velocity scale ||b|| / ||J_H|| if that is ~0.
