@@ -67,3 +67,21 @@ def test_plots_into_a_new_nested_folder(store, tmp_path, capsys):
     plots = tmp_path / "a" / "b"
     assert main(["atlas", "show", str(store), "--plots", str(plots)]) == 0
     assert sorted(p.name for p in plots.iterdir()) == ["fractions.png", "histograms.png", "workspace.png"]
+
+
+def test_without_tqdm_the_atlas_runs_with_no_bar_and_a_bar_asked_for_is_refused_first(tmp_path, monkeypatch, capsys):
+    """The atlas extra does not install tqdm (the sim extra's): no bar then, not a traceback."""
+    import sys
+
+    from ftqp import models
+    from ftqp.atlas import open_atlas, run_atlas
+    from ftqp.errors import MissingExtraError
+
+    monkeypatch.setitem(sys.modules, "tqdm", None)
+    monkeypatch.setattr("ftqp.atlas.run._has_tqdm", lambda: False)
+    out = tmp_path / "a.zarr"
+    assert main(["atlas", "paper_planar5", "--out", str(out), "--samples", "40", "--rows", "xy"]) == 0
+    assert open_atlas(out).complete and capsys.readouterr().err == ""
+    with pytest.raises(MissingExtraError, match=r"progress bar needs tqdm, the sim extra"):
+        run_atlas(models.paper_planar5(), tmp_path / "b.zarr", samples=40, rows="xy", progress=True)
+    assert not (tmp_path / "b.zarr").exists()

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validation import count as whole_number
-from ..errors import ClusterError, InputError, UnknownNameError
+from ..errors import ClusterError, InputError, MissingExtraError, UnknownNameError
 from . import store
 from .measures import Task, evaluate
 from .sampling import Sampler, as_sampler, sample, sample_count
@@ -160,7 +160,29 @@ def _client(scheduler, workers: int | None, timeout: float):
         yield client
 
 
+class _NoBar:
+    """What :func:`_progress_bar` gives when no bar is drawn."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def __enter__(self) -> _NoBar:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+
+def _has_tqdm() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("tqdm") is not None
+
+
 def _progress_bar(total: int, progress: bool | None):
+    """tqdm's bar (``progress=None``: on a terminal only); without tqdm, the sim extra's, no bar."""
+    if progress is False or not _has_tqdm():
+        return _NoBar()
     from tqdm.auto import tqdm
 
     return tqdm(total=total, unit="chunk", desc="atlas", disable=None if progress is None else not progress)
@@ -220,7 +242,8 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
     workers : int, optional
         Threads (threaded scheduler) or worker processes ("local").
     progress : bool or None
-        Show a progress bar; None shows it on a terminal only (tqdm's ``disable=None``).
+        Show a progress bar (tqdm, the sim extra: True without it is a MissingExtraError); None shows
+        it on a terminal only, when tqdm is installed.
     timeout : float
         Seconds to wait for a scheduler address.
 
@@ -244,6 +267,9 @@ def run_atlas(arm, out, samples: int, task: Task | None = None, *, sampler: str 
     if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and np.isfinite(timeout)
             and timeout > 0):
         raise InputError(f"timeout must be a finite number of seconds above 0, got {timeout!r}")
+    if progress and not _has_tqdm():
+        raise MissingExtraError("the atlas progress bar needs tqdm, the sim extra (pip install \"ftqp[sim]\"); "
+                                "or progress=False (--no-progress)")
     meta = store.metadata(arm, task, sampler.value, int(samples), count, int(seed), int(chunk_size))
     try:
         import dask.array as da
