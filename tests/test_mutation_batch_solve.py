@@ -253,3 +253,31 @@ def test_max_steps_is_named_in_its_error():
     for steps, shown in ((-1, "-1"), (2.5, "2.5"), (True, "True")):
         with pytest.raises(InputError, match=rf"^max_steps must be a whole number of at least 0, got {shown}$"):
             ftqp.solve_batch(J, qd, mask, max_steps=steps)
+
+
+@pytest.mark.parametrize("faults", [(1,), (1, 2)])
+def test_a_stack_where_one_member_alone_needs_the_active_set(faults):
+    """One member of four outside its box (the others' closed forms inside): it goes through the active-set method
+    alone (with only its healthy columns for a single fault) and is answered as ``ftqp.solve``; so is a stack of
+    one."""
+    _, J, qd, mask = _stack(13, 4, 2, 5, faults)
+    u_cf = np.abs(ftqp.closed_form_batch(J, qd, mask).u).max(axis=1)
+    limits = [ftqp.Limits(dqd_max=np.full(5, (0.5 if i == 1 else 2.0) * u_cf[i])) for i in range(4)]
+    res = ftqp.solve_batch(J, qd, mask, limits)
+    np.testing.assert_array_equal(res.fast_path, [True, False, True, True])
+    assert res.iterations[1] > 0 and not res.fell_back.any()
+    _assert_as_solve(res, J, qd, mask, limits)
+    one = ftqp.solve_batch(J[1:2], qd[1:2], mask[1:2], limits[1:2])
+    assert not one.fast_path[0] and not one.fell_back[0]
+    _assert_as_solve(one, J[1:2], qd[1:2], mask[1:2], limits[1:2])
+
+
+def test_a_jacobian_without_rows_or_columns_is_refused_before_any_work(monkeypatch):
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before the inputs were checked")
+
+    monkeypatch.setattr(batch_solve.batch_closed_form, "closed_form", no_work)
+    for m, n in ((0, 3), (3, 0), (0, 0)):
+        shown = rf"\(4, {m}, {n}\)"
+        with pytest.raises(ShapeError, match=rf"^J must have at least one row and one column, got shape {shown}$"):
+            ftqp.solve_batch(np.zeros((4, m, n)), np.zeros((4, n)), np.zeros((4, n), dtype=bool))
