@@ -211,3 +211,37 @@ def test_the_certified_point_names_its_problem_and_leaves_the_callers_arrays_alo
     point = activeset.solve(J, b, lb, ub, np.zeros(J.shape[1], dtype=np.int64))
     assert point.active.dtype == np.int8
     np.testing.assert_allclose(point.u, brute_force(J, b, lb, ub).u, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("copies", [1, 5])
+def test_guess_active_on_the_tolerance_and_in_boxes_narrower_than_it(copies):
+    """Exactly ``GUESS_RTOL (1 + max|u|)`` from a bound counts as on it, the next float inside does not; a box
+    narrower than the tolerance (a pinned joint) holds the nearer bound, ``lb`` on a tie; a point outside the box
+    holds the bound it crossed; an infinite bound is never held. Once on Python floats (one copy of the cases,
+    up to ``SMALL`` joints) and once on numpy's branch (five copies), with the expected sets worked out by hand."""
+    tol = activeset.GUESS_RTOL * (1.0 + 3.0)  # max|u| = 3, the last case
+    inf = np.inf
+    cases = [  # (lb, ub, u, expected)
+        (-1.0, 1.0, 1.0 - tol, 1), (-1.0, 1.0, -1.0 + tol, -1),
+        (-1.0, 1.0, np.nextafter(1.0 - tol, 0.0), 0), (-1.0, 1.0, np.nextafter(-1.0 + tol, 0.0), 0),
+        (0.5, 0.5, 0.5, -1), (0.5, 0.5, 0.5 + 0.5 * tol, 1), (0.5, 0.5, 0.5 - 0.5 * tol, -1),
+        (0.0, tol, 0.6 * tol, 1), (0.0, tol, 0.4 * tol, -1), (0.0, tol, 0.5 * tol, -1),
+        (0.0, tol, 2.0 * tol, 1), (0.0, tol, -tol, -1),
+        (-1.0, 1.0, 1.5, 1), (-1.0, 1.0, -1.5, -1),
+        (-inf, inf, 2.0, 0), (-inf, 1.0, 1.0, 1), (-1.0, inf, -1.0, -1), (-inf, 1.0, -2.5, 0),
+        (-5.0, 5.0, 3.0, 0),
+    ] * copies
+    lb, ub, u, expected = (np.array(c, dtype=float) for c in zip(*cases, strict=True))
+    assert (u.shape[0] <= activeset.SMALL) is (copies == 1)
+    act = activeset.guess_active(u, lb, ub)
+    assert act.tolist() == expected.astype(int).tolist() and act.dtype == np.int8
+
+
+def test_guess_active_multipliers_exactly_at_the_threshold_do_not_count():
+    """Only a multiplier *above* ``1e-6`` of the largest marks its bound: one of exactly ``1e-6`` times it
+    (either sign) leaves its joint free, one the next float beyond marks it."""
+    lb, ub = np.full(5, -1.0), np.full(5, 1.0)
+    u = np.zeros(5)
+    at = 1e-6 * 4.0
+    z = np.array([4.0, -at, at, -np.nextafter(at, 1.0), np.nextafter(at, 1.0)])
+    assert activeset.guess_active(u, lb, ub, z).tolist() == [1, 0, 0, -1, 1]

@@ -213,3 +213,50 @@ def test_masks_are_constant_arrays_of_any_length(n):
         assert mask.dtype == bool
         if n <= 256:  # a view of a shared constant: nobody may write to it
             assert not mask.flags.writeable
+
+
+@pytest.mark.parametrize("n", [1, 2, multipliers.SMALL - 1, multipliers.SMALL, multipliers.SMALL + 1, 100])
+def test_reductions_equal_numpys_on_both_sides_of_the_python_float_branch(n):
+    """``_amax``, ``_amin``, ``_max_abs`` and ``_all`` equal numpy's ``max``, ``min``, ``max(abs)`` and ``all``,
+    on Python floats (up to ``SMALL`` entries) and on numpy's reductions (beyond), with the extreme entry at
+    either end and in the middle, negative vectors, and a single False anywhere."""
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        x = rng.standard_normal(n) * 10.0 ** rng.integers(-5, 6)
+        for v in (x, -np.abs(x), np.abs(x), np.roll(x, n // 2)):
+            assert multipliers._amax(v) == float(np.max(v)) and isinstance(multipliers._amax(v), float)
+            assert multipliers._amin(v) == float(np.min(v)) and isinstance(multipliers._amin(v), float)
+            assert multipliers._max_abs(v) == float(np.max(np.abs(v)))
+    for k in range(n):
+        mask = np.ones(n, dtype=bool)
+        assert multipliers._all(mask) is True
+        mask[k] = False
+        assert multipliers._all(mask) is False
+        assert multipliers._all(~mask) is (n == 1)
+    assert multipliers._all(np.zeros(0, dtype=bool)) is True
+
+
+@pytest.mark.parametrize("push", [1.0, -1.0])
+@pytest.mark.parametrize("a", [0.2, -0.3])
+@pytest.mark.parametrize("gap", [0.05, 0.15])
+def test_stage2s_linear_program_beside_a_joint_held_by_stage1(monkeypatch, push, a, gap):
+    """Every joint held: joint 1 alone on row 1, pushed beyond its bound (``b_1 = 5 push``: stage 1 holds it);
+    joints 2 and 3 share row 2's column, at ``u_2 = a`` (its lower bound) and ``u_3 = a - gap`` (its upper
+    bound), with no jump on row 2. The least-norm ``nu`` (0: no free joint) gives one of them the wrong sign
+    (``gap < |a|``), and only a shift of ``nu_2`` into ``[-a, gap - a]`` (the linear program) gives both the
+    right one. The brute force's optimum is that corner: the certificate accepts it, whatever stage 1's
+    joint's stage-2 multiplier."""
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    b = np.array([5.0 * push, 2.0 * a - gap])
+    lb, ub = np.array([-1.0, a, -1.0]), np.array([1.0, 1.0, a - gap])
+    ref = brute_force(J, b, lb, ub).u
+    np.testing.assert_allclose(ref, [push, a, a - gap], rtol=0, atol=1e-12)
+    shifts = []
+    original = multipliers.sign_feasible_shift
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", lambda *args: shifts.append(original(*args)) or shifts[-1])
+    point = activeset.solve(J, b, lb, ub, np.array([int(push), -1, 1], dtype=np.int8), steps=0)
+    assert point is not None
+    np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-12)
+    assert 0.0 <= point.dual_violation <= 1.0
+    assert len(shifts) == 1 and shifts[0] is not None  # the premise: the linear program was needed and shifted nu
+    np.testing.assert_allclose(point.u + J.T @ point.nu + point.z2, 0.0, atol=1e-9)
