@@ -28,6 +28,7 @@ answer, clipped into the box).
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -118,6 +119,9 @@ def _solve_one(solve, problem: Problem, solver: str, setting: str, repeats: int)
 
 def _worker(conn, problems, solver, setting, first, repeats):
     """Child process: solve ``problems[first:]`` in order, sending each problem's rows."""
+    # Ctrl-C reaches the whole process group: the parent stops the run and kills this child, which would
+    # otherwise print its own traceback beside the parent's one-line message.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     solve, _ = api()
     for i in range(first, len(problems)):
         conn.send((i, _solve_one(solve, problems[i], solver, setting, repeats)))
@@ -174,39 +178,48 @@ def run_solvers(
             proc = ctx.Process(target=_worker, args=(child, problems, solver, setting, i, repeats), daemon=True)
             proc.start()
             child.close()
-            while i < len(problems):
-                family = problems[i].family
-                if timeouts.get(family, 0) >= max_timeouts:
-                    status = f"skipped: {max_timeouts} timeouts in this family"
-                    rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
-                    i += 1
-                    bar.update(1)
-                    break  # restart the child past the skipped problem
-                if parent.poll(time_limit_s):
-                    try:
-                        j, new = parent.recv()
-                    except EOFError:  # the child died: count the problem as a crash and go on
-                        status = f"crash: the solver process died (exit code {proc.exitcode})"
-                        rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
-                        i += 1
-                        bar.update(1)
-                        break
-                    rows.extend(new)
-                    i = j + 1
-                    bar.update(1)
-                else:
-                    timeouts[family] = timeouts.get(family, 0) + 1
-                    status = f"timeout: more than {time_limit_s:g} s"
-                    rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
-                    i += 1
-                    bar.update(1)
-                    break
-            proc.kill()
-            proc.join()
-            parent.close()
+            try:
+                i = _collect(parent, proc, problems, i, solver, setting, timeouts, max_timeouts, time_limit_s, rows,
+                             bar)
+            finally:  # Ctrl-C as well: no solver process outlives the run
+                proc.kill()
+                proc.join()
+                parent.close()
     bar.close()
     add_accuracy(problems, rows)
     return rows
+
+
+def _collect(parent, proc, problems, i, solver, setting, timeouts, max_timeouts, time_limit_s, rows, bar) -> int:
+    """Receive one child's rows from problem ``i`` on, until it times out, dies or is done; the next problem."""
+    while i < len(problems):
+        family = problems[i].family
+        if timeouts.get(family, 0) >= max_timeouts:
+            status = f"skipped: {max_timeouts} timeouts in this family"
+            rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
+            i += 1
+            bar.update(1)
+            break  # restart the child past the skipped problem
+        if parent.poll(time_limit_s):
+            try:
+                j, new = parent.recv()
+            except EOFError:  # the child died: count the problem as a crash and go on
+                status = f"crash: the solver process died (exit code {proc.exitcode})"
+                rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
+                i += 1
+                bar.update(1)
+                break
+            rows.extend(new)
+            i = j + 1
+            bar.update(1)
+        else:
+            timeouts[family] = timeouts.get(family, 0) + 1
+            status = f"timeout: more than {time_limit_s:g} s"
+            rows.extend(_timeout_rows(problems[i], solver, setting, status, time_limit_s))
+            i += 1
+            bar.update(1)
+            break
+    return i
 
 
 def add_accuracy(problems: list[Problem], rows: list[dict]) -> None:

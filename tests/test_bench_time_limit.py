@@ -57,3 +57,51 @@ def test_an_interrupted_report_leaves_the_previous_one_whole(tmp_path, monkeypat
     assert main([*argv, "2e-6"]) == 130
     assert capsys.readouterr().err.endswith("ftqp bench: interrupted\n")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no .part file left either
+
+
+def test_ctrl_c_in_the_solver_comparison_is_one_line_and_leaves_no_folder_or_process(tmp_path):
+    """Ctrl-C reaches the process group: the solver processes stay quiet, the parent prints one line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "bench"
+    cmd = [sys.executable, "-m", "ftqp", "bench", "--quick", "--solvers", "daqp", "osqp", "--skip", "throughput",
+           "overhead", "simulation", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=root, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "TQDM_DISABLE": "1"})
+    lines = []
+    for line in proc.stderr:  # "[bench] solver comparison: ..." once the solver processes run
+        lines.append(line)
+        if "solver comparison" in line:
+            break
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    rest = proc.stderr.read()
+    proc.wait(timeout=60)
+    if proc.returncode == 130:
+        assert rest == "ftqp bench: interrupted\n", rest
+        assert not out.exists()
+    else:
+        assert proc.returncode == 0  # the machine finished the comparison before the signal
+    assert subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True).stdout == b""
+
+
+def test_the_solver_processes_leave_ctrl_c_to_the_parent(monkeypatch):
+    """The deterministic half of the test above: a solver process ignores SIGINT (its parent kills it)."""
+    import signal
+
+    from benchmarks import run
+
+    class Conn:
+        def close(self):
+            pass
+
+    monkeypatch.setattr(signal, "signal", lambda sig, handler: calls.append((sig, handler)))
+    calls = []
+    run._worker(Conn(), [], "daqp", "polished", 0, 1)
+    assert calls == [(signal.SIGINT, signal.SIG_IGN)]
