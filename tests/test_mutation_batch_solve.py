@@ -281,3 +281,37 @@ def test_a_jacobian_without_rows_or_columns_is_refused_before_any_work(monkeypat
         shown = rf"\(4, {m}, {n}\)"
         with pytest.raises(ShapeError, match=rf"^J must have at least one row and one column, got shape {shown}$"):
             ftqp.solve_batch(np.zeros((4, m, n)), np.zeros((4, n)), np.zeros((4, n), dtype=bool))
+
+
+@pytest.mark.parametrize("faults", [(1,), (1, 2)])
+def test_the_active_set_starts_from_the_closed_form_in_its_own_units(faults, monkeypatch):
+    """The active-set method gets each member's closed form in the normalised units of its bounds: ``u_cf / lb`` is
+    the same ratio before and after the normalisation (velocities scaled by ``2^20``, so the scale is not 1), on the
+    healthy columns that go in (all of them, or only the healthy ones for single faults)."""
+    seen = []
+    real = batch_solve._active_set
+
+    def recording(mem, u_cf, steps):
+        seen.append((mem.lb.copy(), u_cf.copy(), mem.healthy.copy()))
+        return real(mem, u_cf, steps)
+
+    monkeypatch.setattr(batch_solve, "_active_set", recording)
+    rng, J, qd, mask = _stack(14, 12, 2, 5, faults)
+    a = 2.0 ** 20
+    u = ftqp.closed_form_batch(J, qd * a, mask).u
+    limits = [ftqp.Limits(dqd_max=rng.uniform(0.3, 0.9, 5) * np.abs(u[i]).max()) for i in range(12)]
+    res = ftqp.solve_batch(J, qd * a, mask, limits)
+    rest = np.flatnonzero(~res.fast_path)
+    assert len(seen) == 1 and rest.size >= 6
+    lb_n, u_n, healthy = seen[0]
+    for c, i in enumerate(rest):
+        cols = np.flatnonzero(~mask[i])
+        lb = -limits[i].dqd_max[cols]
+        if len(faults) == 1:  # only the healthy columns went in
+            assert healthy[:, c].all() and lb_n.shape[0] == cols.size
+            got, got_lb = u_n[:, c], lb_n[:, c]
+        else:
+            got, got_lb = u_n[cols, c], lb_n[cols, c]
+        np.testing.assert_allclose(got / got_lb, u[i, cols] / lb, rtol=1e-12)
+        assert np.abs(got_lb).max() < 1e3  # normalised: the bounds are near 1, not 2^20
+    _assert_as_solve(res, J, qd * a, mask, limits)
