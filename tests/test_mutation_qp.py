@@ -253,6 +253,74 @@ def test_certify_refuses_a_jump_above_the_optimum_that_the_distance_allows():
     assert verdict.distance <= kkt.CERTIFY_RTOL and not verdict.certified
 
 
+def _rounding_over_sigma(J, u, optimum):
+    """``64 max(m, h) eps ||J||_F max(|u|, |u*|) / sigma_min``, sigma_min above the rank threshold (normalised)."""
+    s = np.linalg.svd(J, compute_uv=False)
+    sigma = s[s > max(J.shape) * np.finfo(float).eps * s[0]][-1]
+    size = max(np.abs(u).max(), np.abs(optimum).max())
+    return 64 * max(J.shape) * np.finfo(float).eps * np.linalg.norm(J) * size / sigma
+
+
+def test_certify_does_not_count_what_the_rounding_leaves_undetermined():
+    """sigma_min = 1e-6 (normalised: s_J = 1, s_u = 0.5; sigma_max 0.95 < 1): along its direction the jump's
+    rounding leaves u undetermined by r / sigma_min, which the distance leaves out, and no more."""
+    J = np.diag([0.95, 0.95, 1e-6])
+    b = np.array([0.5, -0.4, 1e-7])
+    lb, ub = np.full(3, -10.0), np.full(3, 10.0)  # no bound active
+    assert Scaling.of(J, b, lb, ub) == Scaling(1.0, 0.5, np.linalg.norm(J), np.linalg.norm(b))
+    u = np.linalg.solve(J, b)
+    assert kkt.certify(J, b, lb, ub, u).certified
+    un = u / 0.5
+    for factor in (0.5, 3.0, 30.0):
+        moved = un.copy()
+        undetermined = _rounding_over_sigma(J, moved, un)
+        moved[2] += factor * undetermined
+        verdict = kkt.certify(J, b, lb, ub, moved * 0.5)
+        expected = max(factor - 1.0, 0.0) * undetermined / (np.abs(un).max() + 1.0)
+        assert verdict.distance == pytest.approx(expected, rel=1e-6, abs=1e-300), factor
+        assert verdict.certified is bool(expected <= kkt.CERTIFY_RTOL), factor
+
+
+def test_certify_takes_sigma_min_above_the_rank_threshold_only():
+    """sigma = 5e-16 is below the rank threshold 2 eps ||J||: it is zero, not a direction that rounding leaves
+    undetermined by r / 5e-16 (which would let any point pass)."""
+    J, b = np.diag([1.5, 5e-16]), np.array([1.0, 0.0])
+    lb, ub = np.full(2, -10.0), np.full(2, 10.0)
+    u = np.array([1.0 / 1.5, 0.0])
+    assert kkt.certify(J, b, lb, ub, u).certified
+    assert not kkt.certify(J, b, lb, ub, u + np.array([1e-3, 0.0])).certified
+
+
+def test_certify_of_a_zero_jacobian_accepts_the_least_norm_point():
+    """J_H = 0: every point has the same jump and u* is the point of the box nearest 0 (sigma_min: none)."""
+    J, b = np.zeros((2, 2)), np.array([1.0, 2.0])
+    lb, ub = np.array([-1.0, 0.5]), np.array([1.0, 2.0])
+    verdict = kkt.certify(J, b, lb, ub, np.array([0.0, 0.5]))
+    assert verdict.certified and verdict.distance == 0.0
+    assert not kkt.certify(J, b, lb, ub, np.array([0.0, 0.6])).certified
+
+
+def test_certify_measures_a_wide_box_against_the_velocity_scale():
+    """Boxes 1.5 and 20 wide (normalised, wider than s_u = 1): the distance's absolute term is 1, not the width."""
+    lb, ub = np.array([-0.3, -0.3, -0.75, -10.0]), np.array([0.3, 0.3, 0.75, 10.0])
+    ref = brute_force(_J, _BV, lb, ub)
+    assert Scaling.of(_J, _BV, lb, ub) == Scaling(1.0, 1.0, 1.5, 1.5)
+    free = [k for k in (2, 3) if lb[k] + 0.01 < ref.u[k] < ub[k] - 0.01]
+    assert free  # the premise: a joint of a wide box is free at the optimum
+    for k in free:
+        moved = ref.u.copy()
+        moved[k] += 1e-6
+        verdict = kkt.certify(_J, _BV, lb, ub, moved)
+        expected = (1e-6 - _rounding_over_sigma(_J, moved, ref.u)) / (np.abs(ref.u).max() + 1.0)
+        assert verdict.distance == pytest.approx(expected, rel=1e-6) and not verdict.certified
+
+
+def test_certify_refuses_when_no_optimum_is_certified(monkeypatch):
+    """The active-set method ends without a certified point (past its steps): refused, nothing measured."""
+    monkeypatch.setattr(kkt.activeset, "solve", lambda *args, **kwargs: None)
+    assert kkt.certify(_J, _BV, *_BOX, _optimum()) == kkt.Verdict(False, math.inf, math.inf)
+
+
 def test_certify_with_nothing_lost_takes_its_scale_from_the_box():
     """b = 0 and a box that excludes u = 0 (joint 1 must move by 0.5 to 0.7): the optimum by brute force."""
     J = np.array([[1.0, 0.5, -0.2], [0.0, 1.0, 0.3]])
@@ -324,6 +392,7 @@ _CB = np.array([0.3, -0.2])
     ((np.zeros((0, 3)), _CB, -np.ones(3), np.ones(3), np.zeros(3)), "ShapeError",
      "J_H must have at least one row and one column, got shape (0, 3)"),
     ((np.full((2, 3), np.nan), _CB, -np.ones(3), np.ones(3), np.zeros(3)), "NonFiniteError", "J_H contains NaN or inf"),
+    ((np.ones(3), _CB, -np.ones(3), np.ones(3), np.zeros(3)), "ShapeError", "J_H must be 2-D, got shape (3,)"),
     ((_CJ, np.zeros(3), -np.ones(3), np.ones(3), np.zeros(3)), "ShapeError", "b must have length 2, got 3"),
     ((_CJ, _CB, -np.ones(3), np.ones(3), np.zeros(2)), "ShapeError", "u must have length 3, got 2"),
     ((_CJ, _CB, np.zeros(2), np.ones(3), np.zeros(3)), "ShapeError", "lb must have shape (3,), got (2,)"),
