@@ -289,9 +289,12 @@ _STORE: list[Path] = []
 def _store() -> Path:
     """One small store for the report's writers, made once."""
     if not _STORE:
+        import atexit
+        import shutil
         import tempfile
 
         folder = Path(tempfile.mkdtemp(prefix="ftqp-outputs-"))
+        atexit.register(shutil.rmtree, folder, True)
         assert main(["atlas", "paper_planar5", "--out", str(folder / "s.zarr"), *ATLAS]) == 0
         _STORE.append(folder / "s.zarr")
     return _STORE[0]
