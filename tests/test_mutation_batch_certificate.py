@@ -3,7 +3,9 @@
 :func:`check` on a stack that mixes every kind of member and face decides each member as the scalar
 certificate (:mod:`ftqp.qp.multipliers`) decides it alone, and asks for the linear program exactly where the
 scalar code solves one; :class:`FaceStack` on every route (Gram fat and skinny, SVD) equals numpy's SVD
-pseudoinverse; :meth:`Members.of` its definitions. docs/testing.md, "Mutation testing".
+pseudoinverse, and takes the Gram route exactly where the face's own Gram matrix, inverted by numpy, passes the
+conditioning test; :meth:`Members.of` its definitions. Faces built by hand put multipliers at fractions and
+multiples of each stage's tolerance. docs/testing.md, "Mutation testing".
 """
 
 from __future__ import annotations
@@ -401,3 +403,92 @@ def test_solve_refines_a_face_near_the_rank_threshold_enough():
     for c in range(C):
         best = np.linalg.lstsq(J[:, :, c], r[:, c], rcond=None)[0]
         assert np.linalg.norm(J[:, :, c] @ u[:, c] - r[:, c]) <= 1.5 * np.linalg.norm(J[:, :, c] @ best - r[:, c]), c
+
+
+def test_a_wrong_signed_stage2_multiplier_near_the_tolerance(monkeypatch):
+    """Zero jump, joint 2 free, joints 0 and 1 held at their lower bounds with ``j_1 = 4 j_2 + 0.3 v``
+    (``||p_1|| ~ 4``): joint 1's stage-2 multiplier wrong-signed at ``c tol2`` for ``c`` from 0.1 to 30. Below
+    ``c = 1`` the member is certified with violation ``c`` (the multiplier itself, not its value along the
+    feasible direction, which is ``||e_1 - p_1||`` times smaller); above, the value along the feasible
+    direction decides, and beyond the tolerance the linear program (``j_1`` has a part outside ``range(J_F)``).
+    Every member decides as the scalar certificate, whatever the others in the stack."""
+    calls = _counted_linear_program(monkeypatch)
+    rng = np.random.default_rng(4)
+    rows = []
+    for c in np.logspace(-1, 1.5, 36):
+        j2 = rng.standard_normal(2)
+        v = np.array([-j2[1], j2[0]]) / np.linalg.norm(j2)
+        J = np.column_stack([rng.standard_normal(2), 4.0 * j2 + 0.3 * v, j2])
+        x = np.array([0.0, 0.0, rng.uniform(-0.5, 0.5)])
+        nu = -j2 * x[2] / (j2 @ j2)  # -pinv(j_2)^T x_2
+        x[0] = -J[:, 0] @ nu + 0.3  # z_0 = -0.3: right-signed at a lower bound
+        x[1] = -J[:, 1] @ nu
+        s = Scaling.of(J, J @ x, x - 1, x + 1)
+        x[1] -= c * 1e-9 * (s.velocity + np.abs(x).max())  # z_1 = c tol2 in normalised units
+        lb, ub = x - 1.0, x + 1.0
+        lb[:2] = x[:2]
+        row = _row(J, J @ x, lb, ub, np.array([-1, -1, 0], dtype=np.int8), np.zeros(3, dtype=bool), calls)
+        assert Scaling.of(J, J @ x, lb, ub).velocity == s.velocity
+        rows.append(row)
+    inner = [r[-2] for r in rows if r[-3] is None and not r[-1] and r[-2] > 0.1]
+    assert len(inner) >= 10 and max(inner) < 1.0
+    assert sum(r[-1] for r in rows) >= 5  # the linear program beyond the tolerance
+    _assert_as_scalar(_decide(rows), rows)
+    _assert_as_scalar(_decide(rows[::-1]), rows[::-1])
+
+
+def test_faces_take_the_gram_route_by_their_own_gram_matrix():
+    """Fat faces (k = 4, 5 >= m = 4) and skinny ones of k = 1, 2, 3 in one block (padded to 3 slots), whose
+    columns are small beside the whole Jacobian (``scale^2`` near 1e9): the conditioning test then rests on
+    ``tr(G^{-1})`` (the AM-GM bound fails), and each face takes the Gram route exactly when its own Gram matrix
+    (``J_F J_F^T`` or ``J_F^T J_F``), inverted by numpy, passes it (``tr(G^{-1}) max(tr G, scale^2) <
+    GRAM_COND_LIMIT``), whatever the padding."""
+    from ftqp.qp.linalg import GRAM_COND_LIMIT
+
+    rng = np.random.default_rng(9)
+    m, n = 4, 5
+    spectra = {1: [1.0], 2: [1.0, 0.1], 3: [1.0, 1.0, 0.1], 4: [1.0, 1.0, 1.0, 0.1], 5: [1.0, 1.0, 1.0, 0.1]}
+    cases = [(k, f) for k in (2, 3, 4, 5) for f in (0.8, 0.9, 0.95, 1.05, 1.1, 1.25)] + [(1, 0.5)]
+    C = len(cases)
+    J, free, scale = rng.standard_normal((m, n, C)), np.zeros((n, C), dtype=bool), np.empty(C)
+    for c, (k, f) in enumerate(cases):
+        lam = np.array(spectra[k])
+        Q = np.linalg.qr(rng.standard_normal((m, lam.size)))[0]
+        R = np.linalg.qr(rng.standard_normal((k, lam.size)))[0]
+        cols = rng.choice(n, k, replace=False)
+        free[cols, c] = True
+        J[:, cols, c] = Q @ np.diag(np.sqrt(lam)) @ R.T
+        scale[c] = np.sqrt(f * GRAM_COND_LIMIT / np.sum(1.0 / lam))
+    face = FaceStack(J, free, scale)
+    for c, (k, f) in enumerate(cases):
+        J_F = J[:, free[:, c], c]
+        G = J_F @ J_F.T if k >= m else J_F.T @ J_F
+        p = G.shape[0]
+        tr, det = np.trace(G), np.linalg.det(G)
+        bound = tr * (tr / max(p - 1, 1)) ** (p - 1) / det  # AM-GM: an upper bound on cond(G)
+        assert p == 1 or tr / (p * bound) * GRAM_COND_LIMIT < scale[c] ** 2  # fails: the trace of the inverse decides
+        gram = np.trace(np.linalg.inv(G)) * max(tr, scale[c] ** 2) < GRAM_COND_LIMIT
+        assert gram == (f < 1), c
+        assert face.svd[c] == (not gram), (c, k, f)
+        pinv, rank = _pinv(J_F, m, k, scale[c])
+        assert face.rank[c] == rank == min(m, k)
+        np.testing.assert_allclose(face.pinv_t[:, free[:, c], c], pinv.T, rtol=0, atol=1e-9 * np.abs(pinv).max())
+
+
+def test_compensation_norms_bounds_its_memory_by_the_block():
+    """``P`` of a block of members (``4e6 // n^2`` of them, n x n each) is the largest array formed: the peak
+    allocation is about two blocks' ``P`` (the product and its square), not the whole stack's."""
+    import tracemalloc
+
+    rng = np.random.default_rng(8)
+    m, n, C = 2, 300, 100
+    J = rng.standard_normal((m, n, C))
+    face = FaceStack(J, rng.uniform(size=(n, C)) < 0.5, np.sqrt(np.einsum("mnc,mnc->c", J, J)))
+    block_bytes = (4_000_000 // (n * n)) * n * n * 8
+    tracemalloc.start()
+    try:
+        face.compensation_norms(J)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2.5 * block_bytes < C * n * n * 8 * 2, peak
