@@ -301,18 +301,34 @@ def test_certify_of_a_zero_jacobian_accepts_the_least_norm_point():
 
 
 def test_certify_measures_a_wide_box_against_the_velocity_scale():
-    """Boxes 1.5 and 20 wide (normalised, wider than s_u = 1): the distance's absolute term is 1, not the width."""
-    lb, ub = np.array([-0.3, -0.3, -0.75, -10.0]), np.array([0.3, 0.3, 0.75, 10.0])
+    """A box 1.4 wide (normalised, wider than s_u = 1) around a free joint: the distance's absolute term is 1,
+    not the width."""
+    lb, ub = np.array([-0.3, -0.3, -0.75, -1.9]), np.array([0.3, 0.3, 0.75, -0.5])
     ref = brute_force(_J, _BV, lb, ub)
     assert Scaling.of(_J, _BV, lb, ub) == Scaling(1.0, 1.0, 1.5, 1.5)
-    free = [k for k in (2, 3) if lb[k] + 0.01 < ref.u[k] < ub[k] - 0.01]
-    assert free  # the premise: a joint of a wide box is free at the optimum
+    free = [k for k in range(4) if lb[k] + 0.01 < ref.u[k] < ub[k] - 0.01]
+    assert free == [3]  # the premise: the joint of the wide box is free at the optimum
     for k in free:
         moved = ref.u.copy()
         moved[k] += 1e-6
         verdict = kkt.certify(_J, _BV, lb, ub, moved)
         expected = (1e-6 - _rounding_over_sigma(_J, moved, ref.u)) / (np.abs(ref.u).max() + 1.0)
         assert verdict.distance == pytest.approx(expected, rel=1e-6) and not verdict.certified
+
+
+def test_certify_with_a_box_that_is_the_point_zero():
+    """Nothing lost (b = 0) and joint 2 pinned at 0: u* = 0, so that joint's distance term is 0 and any excess on
+    it beyond the rounding is infinitely far; u = 0 itself is at distance 0."""
+    lb, ub = np.array([-1.0, -1.0, 0.0]), np.array([1.0, 1.0, 0.0])
+    b = np.zeros(2)
+    assert kkt.certify(_CJ, b, lb, ub, np.zeros(3)) == kkt.Verdict(True, 0.0, 0.0)
+    # Joint 0 at 1e-14 (well within the tolerance) lets joint 2 leave its box by 0.5e-21 < rtol max|u|.
+    off = np.array([1e-14, 0.0, 0.5e-21])
+    verdict = kkt.certify(_CJ, b, lb, ub, off)
+    assert not verdict.certified and verdict.distance == math.inf
+    # Joint 0 alone at 1e-14: within the distance, but with nothing lost any jump is above rtol ||b|| = 0.
+    verdict = kkt.certify(_CJ, b, lb, ub, np.array([1e-14, 0.0, 0.0]))
+    assert not verdict.certified and verdict.distance == pytest.approx(1e-14, rel=1e-9)
 
 
 def test_certify_refuses_when_no_optimum_is_certified(monkeypatch):
