@@ -315,3 +315,40 @@ def test_the_active_set_starts_from_the_closed_form_in_its_own_units(faults, mon
         np.testing.assert_allclose(got / got_lb, u[i, cols] / lb, rtol=1e-12)
         assert np.abs(got_lb).max() < 1e3  # normalised: the bounds are near 1, not 2^20
     _assert_as_solve(res, J, qd * a, mask, limits)
+
+
+def test_active_within_counts_a_joint_exactly_at_its_tolerance():
+    """``QPProblem.active``'s rule is inclusive: ``u`` exactly ``ub - tol`` (or ``lb + tol``), computed as the rule
+    computes it, sits on the bound; one step of rounding further in, it does not."""
+    lb = np.array([[-1.0, -3.5, -1e305, -0.25]])
+    ub = np.array([[2.0, 0.75, 1e305, 4.0]])
+    tol_hi = 1e-9 * (1.0 + np.minimum(np.abs(ub), 1e300))
+    tol_lo = 1e-9 * (1.0 + np.minimum(np.abs(lb), 1e300))
+    at_ub, at_lb = ub - tol_hi, lb + tol_lo
+    u = np.concatenate([at_ub, at_lb, np.nextafter(at_ub, -np.inf), np.nextafter(at_lb, np.inf)])
+    healthy = np.ones((4, 4), dtype=bool)
+    got = batch_solve._active_within(u, np.repeat(lb, 4, 0), np.repeat(ub, 4, 0), healthy)
+    np.testing.assert_array_equal(got, [[1] * 4, [-1] * 4, [0] * 4, [0] * 4])
+
+
+def test_the_bounds_of_a_stack_longer_than_two_blocks():
+    """``_bounds`` over ``2 BLOCK + 5`` members (blocks of ``BLOCK``, the last one short): every member's
+    ``max(qd_min - qd, -dqd_max) <= u <= min(qd_max - qd, dqd_max)``, 0 on locked joints, per-member, shared and
+    none (the whole line)."""
+    B, n = 2 * batch_solve.BLOCK + 5, 4
+    rng = np.random.default_rng(15)
+    qd = rng.uniform(-1.0, 1.0, (B, n))
+    mask = rng.random((B, n)) < 0.25
+    qd_min, qd_max = -rng.uniform(1.0, 2.0, (B, n)), rng.uniform(1.0, 2.0, (B, n))
+    dqd = rng.uniform(0.1, 3.0, (B, n))
+    per_member = ftqp.BatchLimits(qd_min=qd_min, qd_max=qd_max, dqd_max=dqd)
+    shared = ftqp.Limits(qd_min=qd_min[0], qd_max=qd_max[0], dqd_max=dqd[0])
+    for limits, lo, hi, dq in ((per_member, qd_min, qd_max, dqd), (shared, qd_min[0], qd_max[0], dqd[0])):
+        lim, data = batch_solve._limits_list(limits, B, n)
+        lb, ub, infeasible, conflicts = batch_solve._bounds(lim, data, qd, mask)
+        assert not infeasible and not conflicts
+        np.testing.assert_array_equal(lb, np.where(mask, 0.0, np.maximum(lo - qd, -dq)))
+        np.testing.assert_array_equal(ub, np.where(mask, 0.0, np.minimum(hi - qd, dq)))
+    lb, ub, _, _ = batch_solve._bounds(None, None, qd, mask)  # no limits: the whole line, 0 on locked joints
+    np.testing.assert_array_equal(lb, np.where(mask, 0.0, -np.inf))
+    np.testing.assert_array_equal(ub, np.where(mask, 0.0, np.inf))
