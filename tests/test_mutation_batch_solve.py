@@ -164,6 +164,21 @@ def test_batch_limits_of_the_wrong_size_are_named():
         ftqp.solve_batch(J, qd, mask, ftqp.BatchLimits(dqd_max=np.full((3, 5), 0.3)))
 
 
+def test_a_member_limits_of_the_wrong_size_is_named_by_its_index():
+    """One per-member ``Limits`` for 6 joints in a stack of 5-joint arms: the error names that member, in one line,
+    before any work; the same list with the member sized right solves."""
+    rng = np.random.default_rng(3)
+    J, qd = rng.standard_normal((3, 3, 5)), rng.standard_normal((3, 5))
+    mask = np.zeros((3, 5), dtype=bool)
+    mask[:, 1] = True
+    limits = [ftqp.Limits(qd_max=np.full(5, 2.0)), None, ftqp.Limits(qd_max=np.full(6, 2.0))]
+    with pytest.raises(LimitsError) as err:
+        ftqp.solve_batch(J, qd, mask, limits)
+    assert str(err.value).startswith("limits[2]: ") and "6 joints" in str(err.value) and "\n" not in str(err.value)
+    limits[2] = ftqp.Limits(qd_max=np.full(5, 2.0))
+    assert ftqp.solve_batch(J, qd, mask, limits).certified.all()
+
+
 def test_batch_limits_every_member_as_solve_with_an_infeasible_one_and_the_fallback():
     """A ``BatchLimits`` of (B, n) arrays: each member as ``ftqp.solve`` with ``limits[i]`` (its row as a ``Limits``),
     also when handed to ``ftqp.solve`` (no step allowed); member 2's acceleration and velocity-change limits exclude

@@ -188,7 +188,10 @@ def _limits_list(limits, B: int, n: int):
         if not isinstance(lim, Limits):
             raise LimitsError(f"limits[{i}] must be an ftqp.Limits or None, got {type(lim).__name__}")
         if lim.n != n:
-            out[i] = lim.for_joints(n)
+            try:
+                out[i] = lim.for_joints(n)
+            except LimitsError as err:  # name the member: the message alone does not say which one
+                raise LimitsError(f"limits[{i}]: {err}") from None
     return out, stack_bound_data(out, n)  # every entry now sized for these joints, or None
 
 
