@@ -282,13 +282,15 @@ def test_certify_does_not_count_what_the_rounding_leaves_undetermined():
 
 
 def test_certify_takes_sigma_min_above_the_rank_threshold_only():
-    """sigma = 5e-16 is below the rank threshold 2 eps ||J||: it is zero, not a direction that rounding leaves
-    undetermined by r / 5e-16 (which would let any point pass)."""
+    """sigma = 5e-16 is below the rank threshold 2 eps ||J|| (4.4e-16 / ||J|| would keep it): it is zero, not
+    a direction that rounding leaves undetermined by r / 5e-16, which would let a point 1e-3 along it (the
+    same jump, a larger norm) pass."""
     J, b = np.diag([1.5, 5e-16]), np.array([1.0, 0.0])
     lb, ub = np.full(2, -10.0), np.full(2, 10.0)
     u = np.array([1.0 / 1.5, 0.0])
     assert kkt.certify(J, b, lb, ub, u).certified
-    assert not kkt.certify(J, b, lb, ub, u + np.array([1e-3, 0.0])).certified
+    verdict = kkt.certify(J, b, lb, ub, u + np.array([0.0, 1e-3]))
+    assert not verdict.certified and verdict.distance == pytest.approx(1e-3 / (1.0 / 1.5 + 1.0), rel=1e-9)
 
 
 def test_certify_of_a_zero_jacobian_accepts_the_least_norm_point():
