@@ -245,3 +245,22 @@ def test_guess_active_multipliers_exactly_at_the_threshold_do_not_count():
     at = 1e-6 * 4.0
     z = np.array([4.0, -at, at, -np.nextafter(at, 1.0), np.nextafter(at, 1.0)])
     assert activeset.guess_active(u, lb, ub, z).tolist() == [1, 0, 0, -1, 1]
+
+
+@pytest.mark.parametrize("start", ["free", "every_joint_held"])
+def test_more_joints_than_the_python_float_branch_against_bvls(start):
+    """40 joints (numpy's branch of ``_leaves_box`` and ``guess_active``), 45 rows of full column rank, so that
+    stage 1's optimum is unique and is scipy's BVLS solution: the active-set method reaches it, from no joint
+    held and from every joint held at its upper bound, with a third of the joints or more at a bound."""
+    rng = np.random.default_rng(120)
+    for _ in range(4):
+        m, h = 45, 40
+        J, b = rng.standard_normal((m, h)), 3.0 * rng.standard_normal(m)
+        lb, ub = -rng.uniform(0.05, 0.5, h), rng.uniform(0.05, 0.5, h)
+        ref = lsq_linear(J, b, bounds=(lb, ub), method="bvls", tol=1e-14).x
+        act = np.zeros(h, dtype=np.int8) if start == "free" else np.ones(h, dtype=np.int8)
+        point = activeset.solve(J, b, lb, ub, act)
+        assert point is not None
+        np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-12)
+        assert (point.active != 0).sum() >= h // 3
+        assert np.array_equal(point.active, activeset.guess_active(ref, lb, ub))
