@@ -66,14 +66,7 @@ def _faces(rng, lb, ub, count):
 
 @pytest.mark.parametrize(("seed", "m", "n"), [(1, 2, 4), (2, 3, 5), (3, 1, 3)])
 def test_a_mixed_stack_is_decided_member_by_member_as_the_scalar_certificate(monkeypatch, seed, m, n):
-    calls = [0]
-    original = multipliers.sign_feasible_shift
-
-    def counted(*args):
-        calls[0] += 1
-        return original(*args)
-
-    monkeypatch.setattr(multipliers, "sign_feasible_shift", counted)
+    calls = _counted_linear_program(monkeypatch)
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(60):
