@@ -10,7 +10,9 @@ condition number take the right-inverse route ``u = Jz^T (Jz Jz^T)^{-1} b``
 (Eq. 30), with the ``m x m`` inverse written out for ``m <= 3`` and one step of
 iterative refinement, which brings its accuracy to that of the SVD. The others
 (skinny, rank-deficient or ill-conditioned) take the SVD route, with the same
-rank tolerance as :func:`ftqp.closed_form`.
+rank tolerance as :func:`ftqp.closed_form`. A caller's ``rtol`` also narrows the
+right-inverse route to members whose bound proves full rank at that ``rtol``, so
+every member's rank is the one :func:`ftqp.closed_form` decides.
 """
 
 from __future__ import annotations
@@ -30,6 +32,20 @@ The estimate ``tr(G) (tr(G) / (m - 1))^(m - 1) / det(G)`` is never below the
 true condition number, so a member on this route has ``cond(Jz) < 1e5``; one
 refinement step then leaves a relative error near ``(cond(G) eps)^2``.
 """
+
+
+def _cond_limit(rtol: float | None) -> float:
+    """The bound on ``cond(Jz Jz^T)`` below which a member may take the right-inverse route.
+
+    With ``rtol`` given, ``closed_form`` drops the singular values at or below ``rtol * s_max``; a member
+    whose bound is below ``1 / (2 rtol^2)`` has ``s_min > sqrt(2) rtol s_max``, so it keeps full rank there
+    too, and the factor 2 covers the rounding of ``G``, of its bound (``cond(G) eps`` relative, ``1e-6`` at
+    ``COND_LIMIT``) and of the singular values. The others take the SVD route and ``rtol`` decides.
+    The default tolerance, ``max(m, n_H) eps``, is far below ``1 / sqrt(COND_LIMIT)``: ``COND_LIMIT`` alone.
+    """
+    if rtol is None or rtol * rtol * COND_LIMIT <= 0.5:
+        return COND_LIMIT
+    return 0.5 / (rtol * rtol)
 
 
 def row_norms(x: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
@@ -71,7 +87,8 @@ class BatchResult:
         Numerical rank of each reduced Jacobian.
     n_healthy : numpy.ndarray of int, shape (B,)
     svd_route : numpy.ndarray of bool, shape (B,)
-        Members solved by SVD (skinny, rank-deficient or ill-conditioned).
+        Members solved by SVD (skinny, rank-deficient, ill-conditioned, or not provably of full
+        rank at the caller's ``rtol``).
     """
 
     u: np.ndarray
@@ -115,7 +132,7 @@ class _Workspace:
         return self.Jt[..., :size], self.qd[:, :size], self.healthy[:, :size], self.scratch[:, :size]
 
 
-def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
+def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b, limit=COND_LIMIT):
     """The right-inverse route (Eq. 30) for ``m <= 3``, on one block of ``C`` members.
 
     The block is turned into a structure of arrays: ``Jt[i, k]`` is the
@@ -125,7 +142,7 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
 
     ``u``, ``qd_after`` (n, C), ``jump`` and ``b`` (m, C) are filled in place.
     Returns the jump norms (C,) and ``good`` (C,), the members with full row
-    rank and ``cond(G) < COND_LIMIT``; the others' values are meaningless.
+    rank and a bound on ``cond(G)`` below ``limit`` (:func:`_cond_limit`); the others' values are meaningless.
     """
     C, m, _ = J.shape
     Jt, qd_t, healthy, scratch = work.views(C)
@@ -148,7 +165,7 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
             tr = g00 + g11
             inv = 1.0 / (g00 * g11 - g01 * g01)
             # inv > 0 is det > 0; tr^2 / det bounds cond(G) from above.
-            good = (inv > 0) & (tr * tr * inv < COND_LIMIT)
+            good = (inv > 0) & (tr * tr * inv < limit)
             Ginv = ((g11 * inv, -g01 * inv), (-g01 * inv, g00 * inv))
         else:
             pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -160,7 +177,7 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
             det = g00 * c00 + g01 * c01 + g02 * c02
             tr = g00 + g11 + g22
             inv = 1.0 / det
-            good = (inv > 0) & (tr * (0.25 * tr * tr) * inv < COND_LIMIT)
+            good = (inv > 0) & (tr * (0.25 * tr * tr) * inv < limit)
             c00 *= inv
             c01 *= inv
             c02 *= inv
@@ -191,8 +208,8 @@ def _right_inverse_soa(J, qd, mask, work, u, qd_after, jump, b):
     return jump_norm, good
 
 
-def _right_inverse_route(Jz, b):
-    """Indices of well-conditioned full-row-rank members and their ``u``, for ``m > 3``."""
+def _right_inverse_route(Jz, b, limit=COND_LIMIT):
+    """Indices of full-row-rank members whose bound on ``cond(G)`` is below ``limit``, and their ``u`` (m > 3)."""
     m = Jz.shape[1]
     # Entries beyond the floating-point range make G, det or the bound inf or NaN: those members take the SVD.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -200,7 +217,7 @@ def _right_inverse_route(Jz, b):
         tr = np.trace(G, axis1=1, axis2=2)
         det = np.linalg.det(G)
         bound = tr * (tr / (m - 1)) ** (m - 1) / det
-    good = np.flatnonzero((det > 0) & (tr > 0) & (bound < COND_LIMIT))
+    good = np.flatnonzero((det > 0) & (tr > 0) & (bound < limit))
     if good.size == 0:
         return good, np.zeros((0, Jz.shape[2]))
     Jg, bg = Jz[good], b[good]
@@ -272,13 +289,15 @@ def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchRes
         True on the locked joints of each member. Every member keeps at least
         one healthy joint.
     rtol : float, optional
-        Relative rank tolerance of the SVD route; default as
-        :func:`ftqp.closed_form`, ``max(m, n_H) * eps`` per member.
+        Relative rank tolerance (dimensionless, in [0, 1)), as in :func:`ftqp.closed_form`: singular
+        values of ``J_H`` at or below ``rtol`` times the largest count as zero, on every member. Members
+        whose bound on ``cond(Jz Jz^T)`` is not below ``min(COND_LIMIT, 1 / (2 rtol^2))`` take the SVD
+        route, so that ``rtol`` decides their rank. Default ``max(m, n_H) * eps`` per member.
 
     Returns
     -------
     BatchResult
-        Member ``i`` equals ``closed_form(J[i], qd[i], flatnonzero(locked_mask[i]))``.
+        Member ``i`` equals ``closed_form(J[i], qd[i], flatnonzero(locked_mask[i]), rtol=rtol)``.
     """
     J = as_float_array(J, "J", ndim=3)
     qd = as_float_array(qd, "qd", ndim=2)
@@ -312,10 +331,11 @@ def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchRes
         jump_t, b_t = np.empty((m, B)), np.empty((m, B))
         jump_norm = np.empty(B)
         work = _Workspace(m, n, min(B, CHUNK))
+        limit = _cond_limit(rtol)
         for start in range(0, B, CHUNK):
             block = slice(start, start + CHUNK)
             outputs = u_t[:, block], qd_after_t[:, block], jump_t[:, block], b_t[:, block]
-            jump_norm[block], good = _right_inverse_soa(J[block], qd[block], mask[block], work, *outputs)
+            jump_norm[block], good = _right_inverse_soa(J[block], qd[block], mask[block], work, *outputs, limit)
             np.logical_not(good, out=svd_route[block])
         u, qd_after, jump, b = u_t.T, qd_after_t.T, jump_t.T, b_t.T
         rest = np.flatnonzero(svd_route)
@@ -324,7 +344,7 @@ def closed_form_batch(J, qd, locked_mask, rtol: float | None = None) -> BatchRes
         u = np.empty((B, n))
         Jz = J * ~mask[:, None, :]
         b = np.einsum("bij,bj->bi", J, np.where(mask, qd, 0.0))
-        good, u_good = _right_inverse_route(Jz, b)
+        good, u_good = _right_inverse_route(Jz, b, _cond_limit(rtol))
         u[good] = u_good
         svd_route[good] = False
         rest = np.flatnonzero(svd_route)
