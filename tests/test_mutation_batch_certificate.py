@@ -401,9 +401,9 @@ def test_solve_refines_a_face_near_the_rank_threshold_enough():
 def test_a_wrong_signed_stage2_multiplier_near_the_tolerance(monkeypatch):
     """Zero jump, joint 2 free, joints 0 and 1 held at their lower bounds with ``j_1 = 4 j_2 + 0.3 v``
     (``||p_1|| ~ 4``): joint 1's stage-2 multiplier wrong-signed at ``c tol2`` for ``c`` from 0.1 to 30. Below
-    ``c = 1`` the member is certified with violation ``c`` (the multiplier itself, not its value along the
-    feasible direction, which is ``||e_1 - p_1||`` times smaller); above, the value along the feasible
-    direction decides, and beyond the tolerance the linear program (``j_1`` has a part outside ``range(J_F)``).
+    ``c = 1`` the member is certified on the multiplier itself and reports its value along the feasible
+    direction, ``||e_1 - p_1||`` times smaller (as documented); above, that value decides, and beyond the
+    tolerance the linear program (``j_1`` has a part outside ``range(J_F)``).
     Every member decides as the scalar certificate, whatever the others in the stack."""
     calls = _counted_linear_program(monkeypatch)
     rng = np.random.default_rng(4)

@@ -260,3 +260,108 @@ def test_stage2s_linear_program_beside_a_joint_held_by_stage1(monkeypatch, push,
     assert 0.0 <= point.dual_violation <= 1.0
     assert len(shifts) == 1 and shifts[0] is not None  # the premise: the linear program was needed and shifted nu
     np.testing.assert_allclose(point.u + J.T @ point.nu + point.z2, 0.0, atol=1e-9)
+
+
+# ------------------------------------------ stage 2's reported violation, written out from docs/qp.md
+
+
+def _near_tolerance_face(rng, m: int, k: int, held: int, rank: int):
+    """Zero jump, the last ``k`` joints free (``u_F`` in the row space of ``J_F``: the face's least-norm
+    optimum), the first ``held`` at a bound with stage-2 multipliers ``z_i`` set to ``-act_i c_i tol2``:
+    ``c_i < 0`` right-signed, ``0 < c_i < 1`` wrong-signed within the tolerance before normalising, larger
+    wrong-signed beyond it. ``J`` of rank ``rank``."""
+    h = k + held
+    J = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, h))
+    J /= np.linalg.norm(J)
+    J_F = J[:, held:]
+    u = np.zeros(h)
+    u[held:] = np.linalg.pinv(J_F) @ rng.standard_normal(m)
+    u[held:] *= rng.uniform(0.1, 0.5) / max(np.abs(u[held:]).max(), 1e-300)
+    nu = -np.linalg.pinv(J_F).T @ u[held:]
+    act = np.zeros(h, dtype=np.int8)
+    act[:held] = rng.choice(np.array([-1, 1], dtype=np.int8), held)
+    tol2 = multipliers.DUAL_RTOL * (1.0 + max(np.abs(u).max(), np.abs(J[:, :held].T @ nu).max()))
+    c = rng.choice([rng.uniform(-2.0, -0.1), rng.uniform(0.05, 0.95), rng.uniform(1.05, 6.0)], held)
+    u[:held] = -J[:, :held].T @ nu + act[:held] * c * tol2  # z_i = -(u_i + j_i^T nu) = -act_i c_i tol2
+    lb, ub = u - rng.uniform(0.2, 0.6, h), u + rng.uniform(0.2, 0.6, h)
+    lb[:held] = np.where(act[:held] < 0, u[:held], lb[:held])
+    ub[:held] = np.where(act[:held] > 0, u[:held], ub[:held])
+    return J, J @ u, lb, ub, act
+
+
+def _documented_stage2_violation(J, u, act):
+    """docs/qp.md, "What certified means", 3: ``z_i = -(u_i + j_i^T nu)`` with the least-norm ``nu`` of
+    ``J_F^T nu = -u_F``, wrong-signed part divided by ``sqrt(1 + ||p_i||^2)``, ``p_i = pinv(J_F) j_i``, over
+    ``DUAL_RTOL (1 + max|u|)``."""
+    free, held = act == 0, act != 0
+    J_F, J_A = J[:, free], J[:, held]
+    nu = np.linalg.lstsq(J_F.T, -u[free], rcond=None)[0]
+    z = -(u[held] + J_A.T @ nu)
+    p = np.linalg.pinv(J_F) @ J_A
+    wrong = np.maximum(-act[held] * z, 0.0) / np.sqrt(1.0 + (p * p).sum(axis=0))
+    return wrong.max() / (multipliers.DUAL_RTOL * (1.0 + np.abs(u).max()))
+
+
+@pytest.mark.parametrize(("m", "k", "held", "rank"), [(3, 2, 2, 3), (4, 1, 3, 4), (2, 3, 2, 2), (2, 4, 1, 2),
+                                                     (3, 3, 2, 1), (3, 4, 2, 2)],
+                         ids=["skinny", "skinny-one-free", "fat", "fat-one-held", "rank-1", "rank-2"])
+def test_stage2_reports_its_normalised_violation(monkeypatch, m, k, held, rank):
+    """``dual_violation`` of an accepted face is the documented value, whichever pass decided it (stage 1 is
+    quiet at zero jump); a face whose documented value is below 1 is accepted, and on full-row-rank faces
+    (``nu`` unique, no linear program) one above 1 is refused."""
+    calls = []
+    original = multipliers.sign_feasible_shift
+    monkeypatch.setattr(multipliers, "sign_feasible_shift", lambda *a: calls.append(1) or original(*a))
+    rng = np.random.default_rng(100 + 10 * m + k + held + rank)
+    within_first_pass, accepted = 0, 0
+    for _ in range(40):
+        J, b, lb, ub, act = _near_tolerance_face(rng, m, k, held, rank)
+        asked = len(calls)
+        point = activeset.solve(J, b, lb, ub, act, steps=0)
+        u = np.where(act < 0, lb, np.where(act > 0, ub, 0.0))
+        u[act == 0] = np.linalg.pinv(J[:, act == 0]) @ (b - J[:, act != 0] @ u[act != 0])
+        expected = _documented_stage2_violation(J, u, act)
+        free_rank = np.linalg.matrix_rank(J[:, act == 0])
+        if point is None:
+            assert expected > 1.0 - 1e-6 and (len(calls) > asked or free_rank == m or expected > 1.0 + 1e-6)
+            continue
+        accepted += 1
+        np.testing.assert_allclose(point.u, u, rtol=0, atol=1e-12)
+        if len(calls) == asked:  # no shift of nu: the value of the least-norm nu
+            # atol: the rounding of z (a few eps of u) over tol2
+            np.testing.assert_allclose(point.dual_violation, expected, rtol=1e-6, atol=2e-5)
+            unnormalised = np.maximum(-act * -(u + J.T @ np.linalg.lstsq(J[:, act == 0].T, -u[act == 0],
+                                                                     rcond=None)[0]), 0.0)[act != 0].max()
+            within_first_pass += 0.0 < unnormalised <= multipliers.DUAL_RTOL * (1.0 + np.abs(u).max())
+        assert point.dual_violation <= 1.0
+        if free_rank == m:
+            assert expected <= 1.0 + 1e-6
+    # The premise: faces decided by the first pass with a wrong sign within the tolerance, and others.
+    assert within_first_pass >= 5 and accepted > within_first_pass
+
+
+def test_solves_stage_records_report_the_normalised_violation():
+    """``ftqp.solve`` on faults whose QP is such a face (the locked joint's column ``b``, ``qd = 1`` there,
+    velocity limits ``lb``, ``ub`` on joints at rest): where its answer sits on the face built, both stage
+    records report the documented value in the normalised units of ``ftqp.qp.scaling``."""
+    import ftqp
+    from ftqp.qp.scaling import Scaling
+
+    rng = np.random.default_rng(3)
+    compared = nonzero = 0
+    for m, k, held, rank in [(3, 2, 2, 3), (2, 3, 2, 2), (3, 3, 2, 1)] * 10:
+        J_H, b, lb, ub, act = _near_tolerance_face(rng, m, k, held, rank)
+        h = J_H.shape[1]
+        limits = ftqp.Limits(qd_min=np.append(lb, -2.0), qd_max=np.append(ub, 2.0))
+        res = ftqp.solve(np.column_stack([J_H, b]), np.append(np.zeros(h), 1.0), [h], limits, fast_path=False)
+        side = {None: 0, "lower": -1, "upper": 1}
+        if not np.array_equal([side[a] for a in res.active[:h]], act):
+            continue  # a multiplier beyond the tolerance: the optimum is on another face
+        s = Scaling.of(res.problem.J_H, res.problem.b, res.problem.lb, res.problem.ub)
+        expected = _documented_stage2_violation(res.problem.J_H / s.jacobian, res.u[:h] / s.velocity, act)
+        for stage in res.stages:
+            assert stage.polished
+            np.testing.assert_allclose(stage.dual_violation, expected, rtol=1e-6, atol=2e-5)
+        compared += 1
+        nonzero += expected > 0.1
+    assert compared >= 10 and nonzero >= 5

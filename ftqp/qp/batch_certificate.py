@@ -288,7 +288,12 @@ def _stage2(mem: Members, face: FaceStack, x, act, held, strong, d, frozen):
     z = -(x + mat_t_vec(mem.J, nu))
     tol2 = DUAL_RTOL * (1.0 + np.abs(x).max(axis=0))
     wrong = np.where(weak, np.maximum(-act * z, 0.0), 0.0)
-    again = np.flatnonzero(wrong.max(axis=0) > tol2)
+    peak = wrong.max(axis=0)
+    again = np.flatnonzero(peak > tol2)
+    within = np.flatnonzero((peak > 0.0) & (peak <= tol2))
+    if within.size:
+        # No release either way (sqrt(1 + ||p_i||^2) >= 1): the violation reported is the normalised one.
+        wrong[:, within] /= face.take(within).compensation_norms(take(mem.J, within))
     undecided = np.zeros(x.shape[1], dtype=bool)
     if again.size:
         # Measured along the feasible direction (e_i - p_i), in the stable form -(u_A - P^T u_F).

@@ -143,7 +143,14 @@ def stage2(pr, u, act, held, face, strong, P, d, frozen):
     tol2 = DUAL_RTOL * (1.0 + _max_abs(u))
     wrong = np.maximum(-act_A * z_A, 0.0)
     wrong[strong] = 0.0
-    if _amax(wrong) > tol2:
+    first = _amax(wrong)
+    if 0.0 < first <= tol2:
+        # No release, and the same one after normalising (norm >= 1): only the violation reported is normalised,
+        # as documented (the multiplier along the feasible direction e_i - p_i).
+        if P is None:
+            P, d = compensation(face, pr.J[:, held])
+        wrong = wrong / np.sqrt(1.0 + np.einsum("ij,ij->j", P, P))
+    elif first > tol2:
         # Measured along the feasible direction (e_i - p_i): divide by sqrt(1 + ||p_i||^2), and use the stable
         # form -(u_A - P^T u_F) of z_A, which the huge nu of an ill-conditioned face would spoil.
         if P is None:
