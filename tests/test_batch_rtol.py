@@ -99,3 +99,52 @@ def test_a_singular_value_just_below_rtol_is_dropped_on_a_well_conditioned_membe
         np.testing.assert_allclose(res.u[0], one.u, rtol=0, atol=1e-10 * np.linalg.norm(one.u))
         b_norm = np.linalg.norm(one.lost_contribution)
         assert res.jump_norm[0] == pytest.approx(one.jump_norm, rel=0, abs=1e-10 * b_norm)
+
+
+def _bound(s: np.ndarray) -> float:
+    """The documented bound on ``cond(G)`` of a ``J_z`` with singular values ``s``: ``tr (tr / (m-1))^(m-1) / det``."""
+    lam = s**2
+    tr = lam.sum()
+    return tr * (tr / (len(s) - 1)) ** (len(s) - 1) / np.prod(lam)
+
+
+def _smallest_for_bound(m: int, target: float) -> float:
+    """The smallest singular value ``sigma`` (the others 1) whose bound is ``target``, by bisection on log(sigma)."""
+    lo, hi = -20.0, 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        s = np.ones(m)
+        s[-1] = 10.0**mid
+        lo, hi = (mid, hi) if _bound(s) > target else (lo, mid)
+    return 10.0 ** (0.5 * (lo + hi))
+
+
+@pytest.mark.parametrize("m", [2, 3, 6])
+@pytest.mark.parametrize("rtol", [1e-2, 1e-3, 1e-4, 1e-5, 1e-6])
+def test_the_right_inverse_keeps_the_members_whose_bound_proves_full_rank_at_rtol(m, rtol):
+    """Members built from their singular values (1, ..., 1, sigma), whose bound is known: at 0.5, 0.9, 1.1 and 2
+    times ``min(COND_LIMIT, 1 / (2 rtol^2))`` they take the right inverse below it and the SVD above; and
+    ``sigma = rtol / 1.1`` (dropped) and ``1.1 rtol`` (kept) have the rank ``closed_form`` gives them."""
+    rng = np.random.default_rng(int(-np.log10(rtol)) * 10 + m)
+    n = m + 1
+    limit = min(ftqp.batch.COND_LIMIT, 0.5 / rtol**2)
+    factors = (0.5, 0.9, 1.1, 2.0)
+    sigmas = [_smallest_for_bound(m, f * limit) for f in factors] + [rtol / 1.1, 1.1 * rtol]
+    J = np.zeros((len(sigmas), m, n))
+    for i, sigma in enumerate(sigmas):
+        U, _ = np.linalg.qr(rng.standard_normal((m, m)))
+        V, _ = np.linalg.qr(rng.standard_normal((m, m)))
+        s = np.ones(m)
+        s[-1] = sigma
+        J[i, :, 1:] = (U * s) @ V.T
+        J[i, :, 0] = rng.standard_normal(m)
+    qd = rng.uniform(-1.0, 1.0, (len(sigmas), n))
+    mask = np.zeros((len(sigmas), n), dtype=bool)
+    mask[:, 0] = True
+    res = ftqp.closed_form_batch(J, qd, mask, rtol=rtol)
+    assert res.svd_route[: len(factors)].tolist() == [f > 1 for f in factors]
+    assert res.rank[len(factors) :].tolist() == [m - 1, m]
+    for i in range(len(sigmas)):
+        one = ftqp.closed_form(J[i], qd[i], [0], rtol=rtol)
+        assert res.rank[i] == one.rank, i
+        np.testing.assert_allclose(res.u[i], one.u, rtol=0, atol=1e-9 * np.linalg.norm(one.u), err_msg=str(i))
