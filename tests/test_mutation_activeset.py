@@ -264,3 +264,76 @@ def test_more_joints_than_the_python_float_branch_against_bvls(start):
         np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-12)
         assert (point.active != 0).sum() >= h // 3
         assert np.array_equal(point.active, activeset.guess_active(ref, lb, ub))
+
+
+# ------------------------------------------------- the frozen-joint rule (a zero-length step after a release)
+
+# Rank-2 problems of three rows (normalised, as ``Scaling.problem`` gives them) and starts on which a joint
+# released for its multiplier is stopped at once by its own bound: found by a seeded search over small
+# degenerate problems with ``solve`` instrumented (docs/testing.md). ``(J, b, lb, ub, act, norms)``.
+_FROZEN_RULE_PROBLEMS = [
+    (
+        np.array([[-0.9423649107310945, -0.8297983004859394, -0.5308562502681472, -0.9999077426252031],
+            [0.4944207519133036, 0.5585338176449378, 0.24791360635523102, 0.5184649181146628], [0.2114159570080633,
+            0.13107850792411962, 0.13278244492680594, 0.22707411230240426]]),
+        np.array([-0.09933792080772585, 1.5192690586826791, 0.20702696240524443]),
+        np.array([-2.2934653556954796, -0.43961068481335547, -7.124309173295323, -3.9026503088747333]),
+        np.array([5.930914890647229, 7.220938575288426, 6.403378021009069, 5.400194191689281]),
+        np.array([-1, 1, -1, 0], dtype=np.int8), (1.9687538550718633, 1.5365242133932346),
+    ),
+    (
+        np.array([[-0.08404086551120936, -0.10689970196600652, 0.019417731774199, -0.07662183721035948,
+            0.03475939029509399], [0.48058275196127953, 0.5876856217182288, -0.08770525004101304, 0.36402670062089304,
+            -0.07636780969103196], [0.37013930849391785, 0.36730339740775025, 0.016763513928965666,
+            0.012510299137728095, 0.38346008816981525]]),
+        np.array([-0.7027087942968283, 0.12294352456011026, -0.8292985519998471]),
+        np.array([-1.1202566211758105, -1.0391214715294832, -1.2843990503654956, -0.1799165816741864,
+            -1.5931202806178615]),
+        np.array([0.5711079613276769, 0.5781307468571888, 1.377779409923193, 1.6773268555857404, 0.8416197451662503]),
+        np.array([0, 0, 1, 0, -1], dtype=np.int8), (1.080608394341371, 1.0939153752290018),
+    ),
+    (
+        np.array([[0.12302887339486335, 0.22365154348931052, -0.057197468291495246, 0.01739018792298766,
+            -0.03934966028978633], [-0.38787174080573117, -0.47881579185290707, 0.19515381681526534,
+            -0.019006167590556428, 0.10969886040105675], [-0.6365350408668096, 0.753696332060331, 0.4211439997918087,
+            0.21249709963248326, 0.08234374010622625]]),
+        np.array([0.002032426760079627, -0.9610323164935799, 0.8707472945186427]),
+        np.array([-0.5939686176883078, -1.1271521038168526, -0.6267113750136324, -0.9204903873210881,
+            -0.5505608249913425]),
+        np.array([1.0109265340996751, 1.368826205941171, 1.3286096894820716, 0.5744461151779023, 0.37907032607434726]),
+        np.array([1, 0, 0, 1, 1], dtype=np.int8), (1.304990580224477, 1.296837728867836),
+    ),
+]
+
+
+def test_a_release_stopped_at_once_by_its_bound_ends_at_the_brute_force_optimum(monkeypatch):
+    """On each problem the method takes a step of length 0 right after a release, blocked by the joint just
+    released (the premise, counted by wrapping the sign tests and the step), and still ends, within its step
+    limit, at the brute-force optimum (its frozen joint cleared by the next step that moves the point)."""
+    seen = {"released": None, "zero_steps": 0}
+    stage1, stage2, advance = activeset.stage1, activeset.stage2, activeset._advance
+
+    def tests(test):
+        def wrapped(*args):
+            out = test(*args)
+            seen["released"] = out[0]
+            return out
+        return wrapped
+
+    def step(x, target, pr, act):
+        fraction, blocked = advance(x, target, pr, act)
+        if blocked is not None and blocked == seen["released"] and fraction <= 0.0:
+            seen["zero_steps"] += 1
+        seen["released"] = None
+        return fraction, blocked
+
+    monkeypatch.setattr(activeset, "stage1", tests(stage1))
+    monkeypatch.setattr(activeset, "stage2", tests(stage2))
+    monkeypatch.setattr(activeset, "_advance", step)
+    for i, (J, b, lb, ub, act, norms) in enumerate(_FROZEN_RULE_PROBLEMS):
+        before = seen["zero_steps"]
+        point = activeset.solve(J, b, lb, ub, act, norms=norms)
+        assert seen["zero_steps"] > before, i
+        assert point is not None and point.steps <= activeset.max_steps(J.shape[1]), i
+        ref = brute_force(J, b, lb, ub).u
+        np.testing.assert_allclose(point.u, ref, rtol=0, atol=1e-9 * (1.0 + np.abs(ref).max()), err_msg=str(i))
