@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import ftqp
 from ftqp.qp import activeset
 
 from .reference import brute_force
@@ -46,3 +47,26 @@ def test_the_certified_point_has_the_least_norm(k):
     point = activeset.solve(J, b, lb, ub, a0, x0, norms=norms)
     ref = brute_force(J, b, lb, ub)
     assert point is None or np.linalg.norm(point.u) <= np.linalg.norm(ref.u) * (1 + 1e-6)
+
+
+def _through_solve(k: int, solver: str):
+    """Case ``k`` as a fault: its ``b`` is a locked joint's column at 1 rad/s, the healthy joints at rest, so
+    ``u`` is the healthy joints' velocity after the fault and its bounds are their velocity limits."""
+    J, b, lb, ub, *_ = _case(k)
+    h = J.shape[1]
+    qd = np.zeros(h + 1)
+    qd[h] = 1.0
+    far = np.full(h, 1e30)
+    limits = ftqp.Limits(qd_min=np.append(np.where(np.isfinite(lb), lb, -far), -2.0),
+                         qd_max=np.append(np.where(np.isfinite(ub), ub, far), 2.0))
+    res = ftqp.solve(np.hstack([J, b[:, None]]), qd, [h], limits, solver=solver)
+    return res, brute_force(J, b, lb, ub)
+
+
+@pytest.mark.parametrize("k", CASES)
+def test_ftqp_solve_on_daqp_gives_the_least_norm_optimum(k):
+    """The default path (DAQP's answer, polished) reaches the brute-force optimum on every case."""
+    res, ref = _through_solve(k, "daqp")
+    assert res.status == "optimal"
+    assert np.linalg.norm(res.u[:-1]) <= np.linalg.norm(ref.u) * (1 + 1e-6)
+    np.testing.assert_allclose(res.u[:-1], ref.u, rtol=0, atol=1e-6 * (1 + np.abs(ref.u).max()))
