@@ -48,7 +48,7 @@ def _check_creatable(out: Path) -> None:
 
     Permission bits alone do not say it (root, read-only mounts, /proc).
     """
-    absent = [p for p in (out.absolute(), *out.absolute().parents) if not p.exists()]
+    absent = _missing(out)
     existing = next((p for p in out.absolute().parents if p.exists()), None)
     if existing is not None and not existing.is_dir():
         raise InputError(f"cannot create output directory {str(out)!r}: {str(existing)!r} is not a directory")
@@ -69,7 +69,7 @@ def output_dir(path) -> Iterator[Path]:
     folder behind. An ``OSError`` becomes :class:`~ftqp.errors.OutputError`, one line.
     """
     out = Path(path)
-    absent = [p for p in (out.absolute(), *out.absolute().parents) if not p.exists()]
+    absent = _missing(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -82,6 +82,11 @@ def output_dir(path) -> Iterator[Path]:
         if isinstance(exc, OSError) and not isinstance(exc, FtqpError):
             raise OutputError(f"cannot write into {str(out)!r}: {_reason(exc)}") from exc
         raise
+
+
+def _missing(out: Path) -> list[Path]:
+    """The folders of ``out`` and its parents that do not exist yet, deepest first (what a mkdir would create)."""
+    return [p for p in (out.absolute(), *out.absolute().parents) if not p.exists()]
 
 
 def _remove_empty(created: list[Path]) -> None:
@@ -211,7 +216,7 @@ def staged_output_dir(path, overwrite: bool = False) -> Iterator[Path]:
     :class:`~ftqp.errors.OutputError`, one line.
     """
     out = check_new_output_dir(path, overwrite)
-    parents = [p for p in out.absolute().parents if not p.exists()]
+    parents = _missing(out.absolute().parent)
     try:
         out.absolute().parent.mkdir(parents=True, exist_ok=True)
         stage = out.absolute().parent / f".{out.name}.{secrets.token_hex(6)}.partial"
